@@ -134,8 +134,9 @@ control:
   # closed-loop poles of the tracking error: e^(4) + P3 e^(3) + ... + P0 e = 0, per joint
   tracking: {poles: [-20, -20, -20, -20]}
   # laws beside feedback linearization (controller_<law>): the feedforward with a motor-side PD, the PD
-  # with gravity compensation, and the LQ state feedback; their gains derived from the model (vsagen info)
-  laws: [feedback_linearization, feedforward_pd, motor_pd, lqr]
+  # with gravity compensation, the LQ state feedback, and torque feedback with motor PD (passivity);
+  # their gains derived from the model (vsagen info)
+  laws: [feedback_linearization, feedforward_pd, motor_pd, lqr, passivity]
   rate: 1000                     # Hz, the firmware's loop: `controller` is the sampled-data law for it
 # `vsagen simulate` default: from the ready pose, every joint moves 0.2 rad rest-to-rest, at 1 kHz,
 # with the sampled-data controller: 1.2e-4 rad after the transient; controller_continuous

@@ -40,8 +40,9 @@ elastic:
 control:
   tracking: {poles: [-25, -25, [-20, 15]]}
   # laws beside feedback linearization (controller_<law>): the feedforward with a motor-side PD, the PD
-  # with gravity compensation, and the LQ state feedback; their gains derived from the model (vsagen info)
-  laws: [feedback_linearization, feedforward_pd, motor_pd, lqr]
+  # with gravity compensation, the LQ state feedback, and torque feedback with motor PD (passivity);
+  # their gains derived from the model (vsagen info)
+  laws: [feedback_linearization, feedforward_pd, motor_pd, lqr, passivity]
 # `vsagen simulate` default: rest-to-rest moves and a faded-in sine, from an initial error, at 1 kHz.
 experiment:
   duration: 4.0

@@ -20,7 +20,7 @@ from vsagen.verify.laws import laws as law_checks
 PLANAR = ROOT / "models" / "planar2_elastic.yaml"
 RIGID = ROOT / "models" / "planar2_rigid.yaml"
 ELASTIC_TEXT = PLANAR.read_text(encoding="utf-8")
-LAWS_LINE = "  laws: [feedback_linearization, feedforward_pd, motor_pd, lqr]"
+LAWS_LINE = "  laws: [feedback_linearization, feedforward_pd, motor_pd, lqr, passivity]"
 
 
 def _law(model, name: str) -> Law:
@@ -75,7 +75,7 @@ def test_the_law_checks_pass_and_catch_a_wrong_gain(tmp_path):
     model = built(PLANAR)
     library = compile_library(render(model), tmp_path)
     results = law_checks(library, model, Sampler(model.spec, 0), 6)
-    assert len(results) == 4 and all(r.passed for r in results), results
+    assert len(results) == 5 and all(r.passed for r in results), results
     law = _law(model, "feedforward_pd")
     wrong = dataclasses.replace(law, gains=(("kp", tuple(1.01 * v for v in dict(law.gains)["kp"])),
                                             ("kd", dict(law.gains)["kd"])))
@@ -132,6 +132,42 @@ def test_lqr_gain_solves_the_riccati_equation():
     assert np.abs(np.linalg.eigvals(a_d - b_d @ k)).max() < 1
 
 
+def test_passivity_gains_place_the_two_mass_poles():
+    """Per joint the closed loop of link m, motor B, spring K, damping D under the four gains,
+    s⁴ + ((D + K_D)/B + K_S K/B) s³ + (K/m + K_P/B + (1 + K_T) K/B) s² + (D + K_D) K/(B m) s + K_P K/(B m),
+    has the elastic pair at ω₂ = sqrt(K (1/m + 1/B)) with ζ = 0.7 and a double real pole at ω₁, and
+    1 + K_T >= 0.5 (joint 1 of planar2_elastic is where the slow pair is lowered to keep it)."""
+    from vsagen.laws.gains import linearization, two_mass
+    from vsagen.laws.motor_side import motor_side
+    model = built(PLANAR)
+    side = motor_side(model)
+    joint = two_mass(model, side)[0]
+    a, _ = linearization(model, side)
+    n = model.spec.n
+    damping = -joint.inertia * np.diag(a[3 * n:4 * n, 3 * n:4 * n])
+    g = {key: np.array(v) for key, v in dict(_law(model, "passivity").gains).items()}
+    for i in range(n):
+        b, k, m, d = joint.inertia[i], joint.spring[i], joint.link[i], damping[i]
+        poly = [1, (d + g["kd"][i]) / b + g["ks"][i] * k / b, k / m + g["kp"][i] / b + (1 + g["kt"][i]) * k / b,
+                (d + g["kd"][i]) * k / (b * m), g["kp"][i] * k / (b * m)]
+        roots = np.roots(poly)
+        w2 = np.sqrt(k * (1 / m + 1 / b))
+        pair = roots[np.argmin(np.abs(np.abs(roots) - w2))]
+        np.testing.assert_allclose([abs(pair), -pair.real / abs(pair)], [w2, 0.7], rtol=1e-6)
+        slow = sorted(roots, key=abs)[:2]
+        np.testing.assert_allclose(np.abs(np.imag(slow)), 0, atol=1e-3 * abs(slow[0]))
+        np.testing.assert_allclose(slow[0].real, slow[1].real, rtol=1e-3)
+        assert 1 + g["kt"][i] >= 0.5 - 1e-12
+    assert 1 + g["kt"][0] == pytest.approx(0.5, abs=0.02) and g["kt"][1] > 0
+
+
+def test_passivity_refused_where_the_joint_torque_has_a_stiffness_state(tmp_path, capsys):
+    text = (ROOT / "models" / "planar2_vsa.yaml").read_text(encoding="utf-8")
+    text = text.replace("control:\n", "control:\n  laws: [feedback_linearization, passivity]\n", 1)
+    run_bad(tmp_path, capsys, text, line=line_of(text, "  laws: ["),
+            contains=("the law passivity does not apply", "depends on the stiffness state"))
+
+
 def test_zoh_and_expm_against_closed_forms():
     """exp of a rotation generator is the rotation; ZOH of the double integrator is [[1, T], [0, 1]], [T²/2, T]."""
     from vsagen.laws.riccati import expm, zoh
@@ -171,7 +207,8 @@ def test_margins_of_motor_pd_cover_tomei_range():
     (LAWS_LINE.replace("feedforward_pd", "sliding_mode"), "laws: [", "unknown law 'sliding_mode'"),
     (LAWS_LINE.replace("motor_pd", "feedforward_pd"), "laws: [", "the law 'feedforward_pd' is declared twice"),
     ("  laws: [feedforward_pd, feedback_linearization]", "laws: [", "the first law must be the family's own"),
-    (LAWS_LINE + "\n  gains: {passivity: {kp: 1}}", "passivity:", "unknown key 'passivity'"),
+    (LAWS_LINE + "\n  gains: {composite: {kp: 1}}", "composite:", "unknown key 'composite'"),
+    (LAWS_LINE + "\n  gains: {passivity: {kt: -1}}", "kt: -1", "kt must be in (-1, 1e+09]"),
     (LAWS_LINE + "\n  gains: {lqr: {kp: 1}}", "kp: 1}", "unknown key 'kp'"),
     (LAWS_LINE + "\n  gains: {motor_pd: {kp: 1, omega: 3}}", "{kp: 1, omega", "kp and kd, or its omega and zeta"),
     (LAWS_LINE + "\n  gains: {motor_pd: {kp: [1, -1]}}", "[1, -1]", "kp must be positive"),
@@ -203,13 +240,13 @@ def test_robustness_runs_every_law(tmp_path):
     rc = main(["robustness", str(PLANAR), "--uncertainty", "mass=0.2,stiffness=0.1", "--samples", "6", "--workers",
                "1", "--no-margins", "--no-plots", "-o", str(tmp_path / "r"), "--json"])
     summary = json.loads((tmp_path / "r" / "planar2_elastic_robustness.json").read_text())
-    assert list(summary["laws"]) == ["feedback_linearization", "feedforward_pd", "motor_pd", "lqr"]
+    assert list(summary["laws"]) == ["feedback_linearization", "feedforward_pd", "motor_pd", "lqr", "passivity"]
     assert rc == 1 and summary["laws"]["feedback_linearization"]["stable_fraction"] < 1
-    for law in ("feedforward_pd", "motor_pd", "lqr"):
+    for law in ("feedforward_pd", "motor_pd", "lqr", "passivity"):
         assert summary["laws"][law]["stable_fraction"] == 1.0
         assert summary["laws"][law]["position_error"]["max"] < 0.05
     rows = np.loadtxt(tmp_path / "r" / "planar2_elastic_robustness_runs.csv", delimiter=",", skiprows=1)
-    assert sorted(set(rows[:, 0])) == [0.0, 1.0, 2.0, 3.0] and len(rows) == 24
+    assert sorted(set(rows[:, 0])) == [0.0, 1.0, 2.0, 3.0, 4.0] and len(rows) == 30
 
 
 def test_simulate_several_laws(tmp_path, capsys):
@@ -231,7 +268,8 @@ def test_simulate_several_laws(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("argv, message", [
-    (["--law", "passivity"], "has no law 'passivity'; it has feedback_linearization, feedforward_pd, motor_pd, lqr"),
+    (["--law", "composite"], "has no law 'composite'; it has feedback_linearization, feedforward_pd, motor_pd, lqr, "
+                             "passivity"),
     (["--law", "motor_pd", "--law", "motor_pd"], "motor_pd is given twice"),
     (["--law", "motor_pd", "--rate", "500,1000"], "not with --adaptive, --compare or a rate sweep"),
 ])

@@ -12,7 +12,7 @@
 #define PANDA_ELASTIC_OUT_OF_LINE
 #endif
 
-#if !defined(PANDA_ELASTIC_SELECT) || defined(PANDA_ELASTIC_WITH_DYNAMICS) || defined(PANDA_ELASTIC_WITH_PSI) || defined(PANDA_ELASTIC_WITH_PSI_INV) || defined(PANDA_ELASTIC_WITH_ALPHA) || defined(PANDA_ELASTIC_WITH_DECOUPLING) || defined(PANDA_ELASTIC_WITH_ALPHA_DECOUPLING) || defined(PANDA_ELASTIC_WITH_LINEARIZING_CONTROL) || defined(PANDA_ELASTIC_WITH_FEEDFORWARD) || defined(PANDA_ELASTIC_WITH_CONTROLLER) || defined(PANDA_ELASTIC_WITH_CONTROLLER_CONTINUOUS) || defined(PANDA_ELASTIC_WITH_FORWARD_KINEMATICS) || defined(PANDA_ELASTIC_WITH_JACOBIAN) || defined(PANDA_ELASTIC_WITH_OBSERVER_INIT) || defined(PANDA_ELASTIC_WITH_OBSERVER_STEP) || defined(PANDA_ELASTIC_WITH_DYNAMICS_LOAD) || defined(PANDA_ELASTIC_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(PANDA_ELASTIC_WITH_CONTROLLER_MOTOR_PD) || defined(PANDA_ELASTIC_WITH_CONTROLLER_LQR)
+#if !defined(PANDA_ELASTIC_SELECT) || defined(PANDA_ELASTIC_WITH_DYNAMICS) || defined(PANDA_ELASTIC_WITH_PSI) || defined(PANDA_ELASTIC_WITH_PSI_INV) || defined(PANDA_ELASTIC_WITH_ALPHA) || defined(PANDA_ELASTIC_WITH_DECOUPLING) || defined(PANDA_ELASTIC_WITH_ALPHA_DECOUPLING) || defined(PANDA_ELASTIC_WITH_LINEARIZING_CONTROL) || defined(PANDA_ELASTIC_WITH_FEEDFORWARD) || defined(PANDA_ELASTIC_WITH_CONTROLLER) || defined(PANDA_ELASTIC_WITH_CONTROLLER_CONTINUOUS) || defined(PANDA_ELASTIC_WITH_FORWARD_KINEMATICS) || defined(PANDA_ELASTIC_WITH_JACOBIAN) || defined(PANDA_ELASTIC_WITH_OBSERVER_INIT) || defined(PANDA_ELASTIC_WITH_OBSERVER_STEP) || defined(PANDA_ELASTIC_WITH_DYNAMICS_LOAD) || defined(PANDA_ELASTIC_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(PANDA_ELASTIC_WITH_CONTROLLER_MOTOR_PD) || defined(PANDA_ELASTIC_WITH_CONTROLLER_LQR) || defined(PANDA_ELASTIC_WITH_CONTROLLER_PASSIVITY)
 static int panda_elastic_all_finite(const panda_elastic_real* v, int n) {
   int i;
   for (i = 0; i < n; ++i) {
@@ -22,7 +22,7 @@ static int panda_elastic_all_finite(const panda_elastic_real* v, int n) {
 }
 #endif
 
-#if !defined(PANDA_ELASTIC_SELECT) || defined(PANDA_ELASTIC_WITH_DYNAMICS) || defined(PANDA_ELASTIC_WITH_PSI) || defined(PANDA_ELASTIC_WITH_PSI_INV) || defined(PANDA_ELASTIC_WITH_ALPHA) || defined(PANDA_ELASTIC_WITH_DECOUPLING) || defined(PANDA_ELASTIC_WITH_ALPHA_DECOUPLING) || defined(PANDA_ELASTIC_WITH_LINEARIZING_CONTROL) || defined(PANDA_ELASTIC_WITH_FEEDFORWARD) || defined(PANDA_ELASTIC_WITH_CONTROLLER) || defined(PANDA_ELASTIC_WITH_CONTROLLER_CONTINUOUS) || defined(PANDA_ELASTIC_WITH_FORWARD_KINEMATICS) || defined(PANDA_ELASTIC_WITH_JACOBIAN) || defined(PANDA_ELASTIC_WITH_OBSERVER_INIT) || defined(PANDA_ELASTIC_WITH_OBSERVER_STEP) || defined(PANDA_ELASTIC_WITH_DYNAMICS_LOAD) || defined(PANDA_ELASTIC_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(PANDA_ELASTIC_WITH_CONTROLLER_MOTOR_PD) || defined(PANDA_ELASTIC_WITH_CONTROLLER_LQR)
+#if !defined(PANDA_ELASTIC_SELECT) || defined(PANDA_ELASTIC_WITH_DYNAMICS) || defined(PANDA_ELASTIC_WITH_PSI) || defined(PANDA_ELASTIC_WITH_PSI_INV) || defined(PANDA_ELASTIC_WITH_ALPHA) || defined(PANDA_ELASTIC_WITH_DECOUPLING) || defined(PANDA_ELASTIC_WITH_ALPHA_DECOUPLING) || defined(PANDA_ELASTIC_WITH_LINEARIZING_CONTROL) || defined(PANDA_ELASTIC_WITH_FEEDFORWARD) || defined(PANDA_ELASTIC_WITH_CONTROLLER) || defined(PANDA_ELASTIC_WITH_CONTROLLER_CONTINUOUS) || defined(PANDA_ELASTIC_WITH_FORWARD_KINEMATICS) || defined(PANDA_ELASTIC_WITH_JACOBIAN) || defined(PANDA_ELASTIC_WITH_OBSERVER_INIT) || defined(PANDA_ELASTIC_WITH_OBSERVER_STEP) || defined(PANDA_ELASTIC_WITH_DYNAMICS_LOAD) || defined(PANDA_ELASTIC_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(PANDA_ELASTIC_WITH_CONTROLLER_MOTOR_PD) || defined(PANDA_ELASTIC_WITH_CONTROLLER_LQR) || defined(PANDA_ELASTIC_WITH_CONTROLLER_PASSIVITY)
 /* read in place of an input the caller passes as NULL (CasADi: all zeros) */
 static const panda_elastic_real panda_elastic_zeros[28] = {0};
 #endif
@@ -19804,8 +19804,8 @@ const panda_elastic_int* panda_elastic_linearizing_control_sparsity_out(panda_el
 #endif /* panda_elastic_linearizing_control */
 
 /* ---- feedforward: theta_d = q_d + K^-1(w), w = M(q_d) ddq_d + N(q_d, dq_d); tau_d = B ddtheta_d + w + Dm dtheta_d + f(dtheta_d) */
-#if !defined(PANDA_ELASTIC_SELECT) || defined(PANDA_ELASTIC_WITH_FEEDFORWARD) || defined(PANDA_ELASTIC_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(PANDA_ELASTIC_WITH_CONTROLLER_LQR)
-/* also called by controller_feedforward_pd, controller_lqr */
+#if !defined(PANDA_ELASTIC_SELECT) || defined(PANDA_ELASTIC_WITH_FEEDFORWARD) || defined(PANDA_ELASTIC_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(PANDA_ELASTIC_WITH_CONTROLLER_LQR) || defined(PANDA_ELASTIC_WITH_CONTROLLER_PASSIVITY)
+/* also called by controller_feedforward_pd, controller_lqr, controller_passivity */
 static PANDA_ELASTIC_OUT_OF_LINE void panda_elastic_feedforward_body(const panda_elastic_real* x0, const panda_elastic_real* x1, const panda_elastic_real* x2, const panda_elastic_real* x3, const panda_elastic_real* x4, panda_elastic_real* r0, panda_elastic_real* r1, panda_elastic_real* r2, panda_elastic_real* r3) {
   panda_elastic_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
   panda_elastic_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
@@ -30903,3 +30903,255 @@ const panda_elastic_int* panda_elastic_controller_lqr_sparsity_out(panda_elastic
   }
 }
 #endif /* panda_elastic_controller_lqr */
+
+/* ---- controller_passivity: u = sat(tau_d + K_P (theta_d - theta) + K_D (dtheta_d - dtheta) + K_T (tau_J_d - tau_J) + K_S (dtau_J_d - dtau_J)), tau_J = link_force(x) */
+#if !defined(PANDA_ELASTIC_SELECT) || defined(PANDA_ELASTIC_WITH_CONTROLLER_PASSIVITY)
+static const panda_elastic_int panda_elastic_controller_passivity_sp_in0[3] = {28, 1, 1};
+static const panda_elastic_int panda_elastic_controller_passivity_sp_in1[3] = {7, 1, 1};
+static const panda_elastic_int panda_elastic_controller_passivity_sp_in2[3] = {7, 1, 1};
+static const panda_elastic_int panda_elastic_controller_passivity_sp_in3[3] = {7, 1, 1};
+static const panda_elastic_int panda_elastic_controller_passivity_sp_in4[3] = {7, 1, 1};
+static const panda_elastic_int panda_elastic_controller_passivity_sp_in5[3] = {7, 1, 1};
+static const panda_elastic_int panda_elastic_controller_passivity_sp_out0[3] = {7, 1, 1};
+
+/* controller_passivity is composed of calls: panda_elastic_feedforward_body, panda_elastic_controller_passivity_step1_body */
+
+static PANDA_ELASTIC_OUT_OF_LINE void panda_elastic_controller_passivity_step1_body(const panda_elastic_real* x0, const panda_elastic_real* x1, const panda_elastic_real* x2, const panda_elastic_real* x3, const panda_elastic_real* x4, const panda_elastic_real* x5, panda_elastic_real* r0) {
+  panda_elastic_real w0, w1, w2, w3, w4, w5, w6, w7, w8;
+  w0 = x0[14] - x0[0];
+  w0 = 6000.0 * w0;
+  w1 = x3[0] - x1[0];
+  w1 = 6000.0 * w1;
+  w0 = w1 - w0;
+  w0 = 1.7866038833252662 * w0;
+  w1 = x4[0] - x0[21];
+  w1 = 47.47392890708538 * w1;
+  w2 = x3[0] - x0[14];
+  w2 = 855.3568100429118 * w2;
+  w2 = x5[0] + w2;
+  w1 = w2 + w1;
+  w0 = w1 + w0;
+  w1 = x0[21] - x0[7];
+  w1 = 6000.0 * w1;
+  w2 = x4[0] - x2[0];
+  w2 = 6000.0 * w2;
+  w1 = w2 - w1;
+  w1 = 0.020168887077974332 * w1;
+  w0 = w0 + w1;
+  w1 = x0[15] - x0[1];
+  w1 = 6000.0 * w1;
+  w2 = x3[1] - x1[1];
+  w2 = 6000.0 * w2;
+  w1 = w2 - w1;
+  w1 = 0.2049964508913591 * w1;
+  w2 = x4[1] - x0[22];
+  w2 = 319.4126872024924 * w2;
+  w3 = x3[1] - x0[15];
+  w3 = 5264.269512639033 * w3;
+  w3 = x5[1] + w3;
+  w2 = w3 + w2;
+  w1 = w2 + w1;
+  w2 = x0[22] - x0[8];
+  w2 = 6000.0 * w2;
+  w3 = x4[1] - x2[1];
+  w3 = 6000.0 * w3;
+  w2 = w3 - w2;
+  w2 = (-0.035739097412942095) * w2;
+  w1 = w1 + w2;
+  w2 = x0[16] - x0[2];
+  w2 = 5000.0 * w2;
+  w3 = x3[2] - x1[2];
+  w3 = 5000.0 * w3;
+  w2 = w3 - w2;
+  w2 = 1.722203917215678 * w2;
+  w3 = x4[2] - x0[23];
+  w3 = 34.99143643828156 * w3;
+  w4 = x3[2] - x0[16];
+  w4 = 635.6168924598617 * w4;
+  w4 = x5[2] + w4;
+  w3 = w4 + w3;
+  w2 = w3 + w2;
+  w3 = x0[23] - x0[9];
+  w3 = 5000.0 * w3;
+  w4 = x4[2] - x2[2];
+  w4 = 5000.0 * w4;
+  w3 = w4 - w3;
+  w3 = 0.019678303908689316 * w3;
+  w2 = w2 + w3;
+  w3 = x0[17] - x0[3];
+  w3 = 5000.0 * w3;
+  w4 = x3[3] - x1[3];
+  w4 = 5000.0 * w4;
+  w3 = w4 - w3;
+  w3 = 0.8506569656483571 * w3;
+  w4 = x4[3] - x0[24];
+  w4 = 87.78013514828207 * w4;
+  w5 = x3[3] - x0[17];
+  w5 = 1492.8975435514694 * w5;
+  w5 = x5[3] + w5;
+  w4 = w5 + w4;
+  w3 = w4 + w3;
+  w4 = x0[24] - x0[10];
+  w4 = 5000.0 * w4;
+  w5 = x4[3] - x2[3];
+  w5 = 5000.0 * w5;
+  w4 = w5 - w4;
+  w4 = 0.00036942889982672397 * w4;
+  w3 = w3 + w4;
+  w4 = x0[18] - x0[4];
+  w4 = 2500.0 * w4;
+  w5 = x3[4] - x1[4];
+  w5 = 2500.0 * w5;
+  w4 = w5 - w4;
+  w4 = 1.297665755385978 * w4;
+  w5 = x4[4] - x0[25];
+  w5 = 12.07526990056867 * w5;
+  w6 = x3[4] - x0[18];
+  w6 = 224.2491292426431 * w6;
+  w6 = x5[4] + w6;
+  w5 = w6 + w5;
+  w4 = w5 + w4;
+  w5 = x0[25] - x0[11];
+  w5 = 2500.0 * w5;
+  w6 = x4[4] - x2[4];
+  w6 = 2500.0 * w6;
+  w5 = w6 - w5;
+  w5 = 0.01483195962831048 * w5;
+  w4 = w4 + w5;
+  w5 = x0[19] - x0[5];
+  w5 = 2500.0 * w5;
+  w6 = x3[5] - x1[5];
+  w6 = 2500.0 * w6;
+  w5 = w6 - w5;
+  w5 = 1.1692746865119878 * w5;
+  w6 = x4[5] - x0[26];
+  w6 = 13.319705600931877 * w6;
+  w7 = x3[5] - x0[19];
+  w7 = 244.8659784896365 * w7;
+  w7 = x5[5] + w7;
+  w6 = w7 + w6;
+  w5 = w6 + w5;
+  w6 = x0[26] - x0[12];
+  w6 = 2500.0 * w6;
+  w7 = x4[5] - x2[5];
+  w7 = 2500.0 * w7;
+  w6 = w7 - w6;
+  w6 = 0.012832381233475283 * w6;
+  w5 = w5 + w6;
+  w6 = x0[20] - x0[6];
+  w6 = 2500.0 * w6;
+  w7 = x3[6] - x1[6];
+  w7 = 2500.0 * w7;
+  w6 = w7 - w6;
+  w6 = 2.8256464233538354 * w6;
+  w7 = x4[6] - x0[27];
+  w7 = 8.71304503634371 * w7;
+  w8 = x3[6] - x0[20];
+  w8 = 170.69464314777753 * w8;
+  w8 = x5[6] + w8;
+  w7 = w8 + w7;
+  w6 = w7 + w6;
+  w7 = x0[27] - x0[13];
+  w7 = 2500.0 * w7;
+  w8 = x4[6] - x2[6];
+  w8 = 2500.0 * w8;
+  w7 = w8 - w7;
+  w7 = 0.03500883549312432 * w7;
+  w6 = w6 + w7;
+  if (r0) {
+    r0[0] = w0;
+    r0[1] = w1;
+    r0[2] = w2;
+    r0[3] = w3;
+    r0[4] = w4;
+    r0[5] = w5;
+    r0[6] = w6;
+  }
+}
+
+static PANDA_ELASTIC_OUT_OF_LINE void panda_elastic_controller_passivity_body(const panda_elastic_real* x0, const panda_elastic_real* x1, const panda_elastic_real* x2, const panda_elastic_real* x3, const panda_elastic_real* x4, const panda_elastic_real* x5, panda_elastic_real* r0, panda_elastic_real* w) {
+  panda_elastic_feedforward_body(x1, x2, x3, x4, x5, w, w + 7, 0, w + 14);
+  panda_elastic_controller_passivity_step1_body(x0, x1, x2, w, w + 7, w + 14, r0);
+}
+
+int panda_elastic_controller_passivity(const panda_elastic_real** arg, panda_elastic_real** res, panda_elastic_int* iw, panda_elastic_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  if (!w) return 1; /* the 21 reals of w that _work reports hold the values between the calls */
+  panda_elastic_controller_passivity_body(arg[0] ? arg[0] : panda_elastic_zeros, arg[1] ? arg[1] : panda_elastic_zeros, arg[2] ? arg[2] : panda_elastic_zeros, arg[3] ? arg[3] : panda_elastic_zeros, arg[4] ? arg[4] : panda_elastic_zeros, arg[5] ? arg[5] : panda_elastic_zeros, res[0], w);
+  return 0;
+}
+
+int panda_elastic_controller_passivity_flat(const panda_elastic_real x[28], const panda_elastic_real q_d[7], const panda_elastic_real dq_d[7], const panda_elastic_real ddq_d[7], const panda_elastic_real q3_d[7], const panda_elastic_real q4_d[7], panda_elastic_real tau[7], panda_elastic_real work[PANDA_ELASTIC_CONTROLLER_PASSIVITY_SZ_WORK]) {
+  const panda_elastic_real* arg[6];
+  panda_elastic_real* res[1];
+  int i;
+  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !tau) return PANDA_ELASTIC_ERR_NULL_ARGUMENT;
+  if (!panda_elastic_all_finite(x, 28)) return PANDA_ELASTIC_ERR_NONFINITE_INPUT;
+  if (!panda_elastic_all_finite(q_d, 7)) return PANDA_ELASTIC_ERR_NONFINITE_INPUT;
+  if (!panda_elastic_all_finite(dq_d, 7)) return PANDA_ELASTIC_ERR_NONFINITE_INPUT;
+  if (!panda_elastic_all_finite(ddq_d, 7)) return PANDA_ELASTIC_ERR_NONFINITE_INPUT;
+  if (!panda_elastic_all_finite(q3_d, 7)) return PANDA_ELASTIC_ERR_NONFINITE_INPUT;
+  if (!panda_elastic_all_finite(q4_d, 7)) return PANDA_ELASTIC_ERR_NONFINITE_INPUT;
+  arg[0] = x;
+  arg[1] = q_d;
+  arg[2] = dq_d;
+  arg[3] = ddq_d;
+  arg[4] = q3_d;
+  arg[5] = q4_d;
+  res[0] = work + 0;
+  panda_elastic_controller_passivity(arg, res, 0, work + 7, 0);
+  if (!panda_elastic_all_finite(work + 0, 7)) return PANDA_ELASTIC_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 7; ++i) tau[i] = work[0 + i];
+  return PANDA_ELASTIC_OK;
+}
+
+int panda_elastic_controller_passivity_work(panda_elastic_int* sz_arg, panda_elastic_int* sz_res, panda_elastic_int* sz_iw, panda_elastic_int* sz_w) {
+  if (sz_arg) *sz_arg = 6;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 21;
+  return 0;
+}
+
+panda_elastic_int panda_elastic_controller_passivity_n_in(void) { return 6; }
+
+panda_elastic_int panda_elastic_controller_passivity_n_out(void) { return 1; }
+
+const char* panda_elastic_controller_passivity_name_in(panda_elastic_int i) {
+  switch (i) {
+    case 0: return "x";
+    case 1: return "q_d";
+    case 2: return "dq_d";
+    case 3: return "ddq_d";
+    case 4: return "q3_d";
+    case 5: return "q4_d";
+    default: return 0;
+  }
+}
+
+const char* panda_elastic_controller_passivity_name_out(panda_elastic_int i) {
+  switch (i) {
+    case 0: return "tau";
+    default: return 0;
+  }
+}
+
+const panda_elastic_int* panda_elastic_controller_passivity_sparsity_in(panda_elastic_int i) {
+  switch (i) {
+    case 0: return panda_elastic_controller_passivity_sp_in0;
+    case 1: return panda_elastic_controller_passivity_sp_in1;
+    case 2: return panda_elastic_controller_passivity_sp_in2;
+    case 3: return panda_elastic_controller_passivity_sp_in3;
+    case 4: return panda_elastic_controller_passivity_sp_in4;
+    case 5: return panda_elastic_controller_passivity_sp_in5;
+    default: return 0;
+  }
+}
+
+const panda_elastic_int* panda_elastic_controller_passivity_sparsity_out(panda_elastic_int i) {
+  switch (i) {
+    case 0: return panda_elastic_controller_passivity_sp_out0;
+    default: return 0;
+  }
+}
+#endif /* panda_elastic_controller_passivity */

@@ -524,6 +524,30 @@ const char* panda_elastic_controller_lqr_name_out(panda_elastic_int i);
 const panda_elastic_int* panda_elastic_controller_lqr_sparsity_in(panda_elastic_int i);
 const panda_elastic_int* panda_elastic_controller_lqr_sparsity_out(panda_elastic_int i);
 
+/* controller_passivity: u = sat(tau_d + K_P (theta_d - theta) + K_D (dtheta_d - dtheta) + K_T (tau_J_d - tau_J) + K_S (dtau_J_d - dtau_J)), tau_J = link_force(x)
+ * inputs: x[28], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7]
+ * outputs: tau[7]
+ * operations: 3714
+ * work: PANDA_ELASTIC_CONTROLLER_PASSIVITY_SZ_WORK = 28 reals (224 bytes, flat); calls panda_elastic_feedforward_body, panda_elastic_controller_passivity_step1_body, the values between them in w
+ * stack: at most PANDA_ELASTIC_CONTROLLER_PASSIVITY_STACK_BOUND = 5592 bytes for the flat call, excluding libm
+ * float: relative error 1.8e-07, 6.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ */
+#define PANDA_ELASTIC_CONTROLLER_PASSIVITY_SZ_ARG 6
+#define PANDA_ELASTIC_CONTROLLER_PASSIVITY_SZ_RES 1
+#define PANDA_ELASTIC_CONTROLLER_PASSIVITY_SZ_IW 0
+#define PANDA_ELASTIC_CONTROLLER_PASSIVITY_SZ_W 21
+#define PANDA_ELASTIC_CONTROLLER_PASSIVITY_SZ_WORK 28
+#define PANDA_ELASTIC_CONTROLLER_PASSIVITY_STACK_BOUND 5592
+int panda_elastic_controller_passivity(const panda_elastic_real** arg, panda_elastic_real** res, panda_elastic_int* iw, panda_elastic_real* w, int mem);
+int panda_elastic_controller_passivity_flat(const panda_elastic_real x[28], const panda_elastic_real q_d[7], const panda_elastic_real dq_d[7], const panda_elastic_real ddq_d[7], const panda_elastic_real q3_d[7], const panda_elastic_real q4_d[7], panda_elastic_real tau[7], panda_elastic_real work[PANDA_ELASTIC_CONTROLLER_PASSIVITY_SZ_WORK]);
+int panda_elastic_controller_passivity_work(panda_elastic_int* sz_arg, panda_elastic_int* sz_res, panda_elastic_int* sz_iw, panda_elastic_int* sz_w);
+panda_elastic_int panda_elastic_controller_passivity_n_in(void);
+panda_elastic_int panda_elastic_controller_passivity_n_out(void);
+const char* panda_elastic_controller_passivity_name_in(panda_elastic_int i);
+const char* panda_elastic_controller_passivity_name_out(panda_elastic_int i);
+const panda_elastic_int* panda_elastic_controller_passivity_sparsity_in(panda_elastic_int i);
+const panda_elastic_int* panda_elastic_controller_passivity_sparsity_out(panda_elastic_int i);
+
 #ifdef __cplusplus
 }
 #endif

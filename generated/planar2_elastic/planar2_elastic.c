@@ -12,7 +12,7 @@
 #define PLANAR2_ELASTIC_OUT_OF_LINE
 #endif
 
-#if !defined(PLANAR2_ELASTIC_SELECT) || defined(PLANAR2_ELASTIC_WITH_DYNAMICS) || defined(PLANAR2_ELASTIC_WITH_PSI) || defined(PLANAR2_ELASTIC_WITH_PSI_INV) || defined(PLANAR2_ELASTIC_WITH_ALPHA) || defined(PLANAR2_ELASTIC_WITH_DECOUPLING) || defined(PLANAR2_ELASTIC_WITH_ALPHA_DECOUPLING) || defined(PLANAR2_ELASTIC_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_ELASTIC_WITH_FEEDFORWARD) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_ELASTIC_WITH_REGRESSOR) || defined(PLANAR2_ELASTIC_WITH_FEEDFORWARD_REGRESSOR) || defined(PLANAR2_ELASTIC_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_ELASTIC_WITH_JACOBIAN) || defined(PLANAR2_ELASTIC_WITH_OBSERVER_INIT) || defined(PLANAR2_ELASTIC_WITH_OBSERVER_STEP) || defined(PLANAR2_ELASTIC_WITH_DYNAMICS_LOAD) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_MOTOR_PD) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_LQR)
+#if !defined(PLANAR2_ELASTIC_SELECT) || defined(PLANAR2_ELASTIC_WITH_DYNAMICS) || defined(PLANAR2_ELASTIC_WITH_PSI) || defined(PLANAR2_ELASTIC_WITH_PSI_INV) || defined(PLANAR2_ELASTIC_WITH_ALPHA) || defined(PLANAR2_ELASTIC_WITH_DECOUPLING) || defined(PLANAR2_ELASTIC_WITH_ALPHA_DECOUPLING) || defined(PLANAR2_ELASTIC_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_ELASTIC_WITH_FEEDFORWARD) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_ELASTIC_WITH_REGRESSOR) || defined(PLANAR2_ELASTIC_WITH_FEEDFORWARD_REGRESSOR) || defined(PLANAR2_ELASTIC_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_ELASTIC_WITH_JACOBIAN) || defined(PLANAR2_ELASTIC_WITH_OBSERVER_INIT) || defined(PLANAR2_ELASTIC_WITH_OBSERVER_STEP) || defined(PLANAR2_ELASTIC_WITH_DYNAMICS_LOAD) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_MOTOR_PD) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_LQR) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_PASSIVITY)
 static int planar2_elastic_all_finite(const planar2_elastic_real* v, int n) {
   int i;
   for (i = 0; i < n; ++i) {
@@ -22,7 +22,7 @@ static int planar2_elastic_all_finite(const planar2_elastic_real* v, int n) {
 }
 #endif
 
-#if !defined(PLANAR2_ELASTIC_SELECT) || defined(PLANAR2_ELASTIC_WITH_DYNAMICS) || defined(PLANAR2_ELASTIC_WITH_PSI) || defined(PLANAR2_ELASTIC_WITH_PSI_INV) || defined(PLANAR2_ELASTIC_WITH_ALPHA) || defined(PLANAR2_ELASTIC_WITH_DECOUPLING) || defined(PLANAR2_ELASTIC_WITH_ALPHA_DECOUPLING) || defined(PLANAR2_ELASTIC_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_ELASTIC_WITH_FEEDFORWARD) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_ELASTIC_WITH_REGRESSOR) || defined(PLANAR2_ELASTIC_WITH_FEEDFORWARD_REGRESSOR) || defined(PLANAR2_ELASTIC_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_ELASTIC_WITH_JACOBIAN) || defined(PLANAR2_ELASTIC_WITH_OBSERVER_INIT) || defined(PLANAR2_ELASTIC_WITH_OBSERVER_STEP) || defined(PLANAR2_ELASTIC_WITH_DYNAMICS_LOAD) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_MOTOR_PD) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_LQR)
+#if !defined(PLANAR2_ELASTIC_SELECT) || defined(PLANAR2_ELASTIC_WITH_DYNAMICS) || defined(PLANAR2_ELASTIC_WITH_PSI) || defined(PLANAR2_ELASTIC_WITH_PSI_INV) || defined(PLANAR2_ELASTIC_WITH_ALPHA) || defined(PLANAR2_ELASTIC_WITH_DECOUPLING) || defined(PLANAR2_ELASTIC_WITH_ALPHA_DECOUPLING) || defined(PLANAR2_ELASTIC_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_ELASTIC_WITH_FEEDFORWARD) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_ELASTIC_WITH_REGRESSOR) || defined(PLANAR2_ELASTIC_WITH_FEEDFORWARD_REGRESSOR) || defined(PLANAR2_ELASTIC_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_ELASTIC_WITH_JACOBIAN) || defined(PLANAR2_ELASTIC_WITH_OBSERVER_INIT) || defined(PLANAR2_ELASTIC_WITH_OBSERVER_STEP) || defined(PLANAR2_ELASTIC_WITH_DYNAMICS_LOAD) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_MOTOR_PD) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_LQR) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_PASSIVITY)
 /* read in place of an input the caller passes as NULL (CasADi: all zeros) */
 static const planar2_elastic_real planar2_elastic_zeros[8] = {0};
 #endif
@@ -1664,8 +1664,8 @@ const planar2_elastic_int* planar2_elastic_linearizing_control_sparsity_out(plan
 #endif /* planar2_elastic_linearizing_control */
 
 /* ---- feedforward: theta_d = q_d + K^-1(w), w = M(q_d) ddq_d + N(q_d, dq_d); tau_d = B ddtheta_d + w + Dm dtheta_d + f(dtheta_d) */
-#if !defined(PLANAR2_ELASTIC_SELECT) || defined(PLANAR2_ELASTIC_WITH_FEEDFORWARD) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_LQR)
-/* also called by controller_feedforward_pd, controller_lqr */
+#if !defined(PLANAR2_ELASTIC_SELECT) || defined(PLANAR2_ELASTIC_WITH_FEEDFORWARD) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_LQR) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_PASSIVITY)
+/* also called by controller_feedforward_pd, controller_lqr, controller_passivity */
 static PLANAR2_ELASTIC_OUT_OF_LINE void planar2_elastic_feedforward_body(const planar2_elastic_real* x0, const planar2_elastic_real* x1, const planar2_elastic_real* x2, const planar2_elastic_real* x3, const planar2_elastic_real* x4, const planar2_elastic_real* x5, planar2_elastic_real* r0, planar2_elastic_real* r1, planar2_elastic_real* r2, planar2_elastic_real* r3) {
   planar2_elastic_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
   planar2_elastic_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
@@ -4911,3 +4911,155 @@ const planar2_elastic_int* planar2_elastic_controller_lqr_sparsity_out(planar2_e
   }
 }
 #endif /* planar2_elastic_controller_lqr */
+
+/* ---- controller_passivity: u = sat(tau_d + K_P (theta_d - theta) + K_D (dtheta_d - dtheta) + K_T (tau_J_d - tau_J) + K_S (dtau_J_d - dtau_J)), tau_J = link_force(x) */
+#if !defined(PLANAR2_ELASTIC_SELECT) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_PASSIVITY)
+static const planar2_elastic_int planar2_elastic_controller_passivity_sp_in0[3] = {8, 1, 1};
+static const planar2_elastic_int planar2_elastic_controller_passivity_sp_in1[3] = {2, 1, 1};
+static const planar2_elastic_int planar2_elastic_controller_passivity_sp_in2[3] = {2, 1, 1};
+static const planar2_elastic_int planar2_elastic_controller_passivity_sp_in3[3] = {2, 1, 1};
+static const planar2_elastic_int planar2_elastic_controller_passivity_sp_in4[3] = {2, 1, 1};
+static const planar2_elastic_int planar2_elastic_controller_passivity_sp_in5[3] = {2, 1, 1};
+static const planar2_elastic_int planar2_elastic_controller_passivity_sp_in6[3] = {1, 1, 1};
+static const planar2_elastic_int planar2_elastic_controller_passivity_sp_out0[3] = {2, 1, 1};
+
+/* controller_passivity is composed of calls: planar2_elastic_feedforward_body, planar2_elastic_controller_passivity_step1_body */
+
+static PLANAR2_ELASTIC_OUT_OF_LINE void planar2_elastic_controller_passivity_step1_body(const planar2_elastic_real* x0, const planar2_elastic_real* x1, const planar2_elastic_real* x2, const planar2_elastic_real* x3, const planar2_elastic_real* x4, const planar2_elastic_real* x5, planar2_elastic_real* r0) {
+  planar2_elastic_real w0, w1, w2, w3;
+  w0 = x0[4] - x0[0];
+  w0 = 800.0 * w0;
+  w1 = x3[0] - x1[0];
+  w1 = 800.0 * w1;
+  w0 = w1 - w0;
+  w0 = (-0.48936419086142446) * w0;
+  w1 = x4[0] - x0[6];
+  w1 = 74.73039071973655 * w1;
+  w2 = x3[0] - x0[4];
+  w2 = 1039.806414239456 * w2;
+  w2 = x5[0] + w2;
+  w1 = w2 + w1;
+  w0 = w1 + w0;
+  w1 = x0[6] - x0[2];
+  w1 = 800.0 * w1;
+  w2 = x4[0] - x2[0];
+  w2 = 800.0 * w2;
+  w1 = w2 - w1;
+  w1 = (-0.07802216634271554) * w1;
+  w0 = w0 + w1;
+  w1 = x0[5] - x0[1];
+  w1 = 500.0 * w1;
+  w2 = x3[1] - x1[1];
+  w2 = 500.0 * w2;
+  w1 = w2 - w1;
+  w1 = 0.8716131487209464 * w1;
+  w2 = x4[1] - x0[7];
+  w2 = 13.493226297441888 * w2;
+  w3 = x3[1] - x0[5];
+  w3 = 275.0 * w3;
+  w3 = x5[1] + w3;
+  w2 = w3 + w2;
+  w1 = w2 + w1;
+  w2 = x0[7] - x0[3];
+  w2 = 500.0 * w2;
+  w3 = x4[1] - x2[1];
+  w3 = 500.0 * w3;
+  w2 = w3 - w2;
+  w2 = (-0.00837032110767431) * w2;
+  w1 = w1 + w2;
+  if (r0) {
+    r0[0] = w0;
+    r0[1] = w1;
+  }
+}
+
+static PLANAR2_ELASTIC_OUT_OF_LINE void planar2_elastic_controller_passivity_body(const planar2_elastic_real* x0, const planar2_elastic_real* x1, const planar2_elastic_real* x2, const planar2_elastic_real* x3, const planar2_elastic_real* x4, const planar2_elastic_real* x5, const planar2_elastic_real* x6, planar2_elastic_real* r0, planar2_elastic_real* w) {
+  planar2_elastic_feedforward_body(x1, x2, x3, x4, x5, x6, w, w + 2, 0, w + 4);
+  planar2_elastic_controller_passivity_step1_body(x0, x1, x2, w, w + 2, w + 4, r0);
+}
+
+int planar2_elastic_controller_passivity(const planar2_elastic_real** arg, planar2_elastic_real** res, planar2_elastic_int* iw, planar2_elastic_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  if (!w) return 1; /* the 6 reals of w that _work reports hold the values between the calls */
+  planar2_elastic_controller_passivity_body(arg[0] ? arg[0] : planar2_elastic_zeros, arg[1] ? arg[1] : planar2_elastic_zeros, arg[2] ? arg[2] : planar2_elastic_zeros, arg[3] ? arg[3] : planar2_elastic_zeros, arg[4] ? arg[4] : planar2_elastic_zeros, arg[5] ? arg[5] : planar2_elastic_zeros, arg[6] ? arg[6] : planar2_elastic_zeros, res[0], w);
+  return 0;
+}
+
+int planar2_elastic_controller_passivity_flat(const planar2_elastic_real x[8], const planar2_elastic_real q_d[2], const planar2_elastic_real dq_d[2], const planar2_elastic_real ddq_d[2], const planar2_elastic_real q3_d[2], const planar2_elastic_real q4_d[2], const planar2_elastic_real params[1], planar2_elastic_real tau[2], planar2_elastic_real work[PLANAR2_ELASTIC_CONTROLLER_PASSIVITY_SZ_WORK]) {
+  const planar2_elastic_real* arg[7];
+  planar2_elastic_real* res[1];
+  int i;
+  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !params || !tau) return PLANAR2_ELASTIC_ERR_NULL_ARGUMENT;
+  if (!planar2_elastic_all_finite(x, 8)) return PLANAR2_ELASTIC_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_all_finite(q_d, 2)) return PLANAR2_ELASTIC_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_all_finite(dq_d, 2)) return PLANAR2_ELASTIC_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_all_finite(ddq_d, 2)) return PLANAR2_ELASTIC_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_all_finite(q3_d, 2)) return PLANAR2_ELASTIC_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_all_finite(q4_d, 2)) return PLANAR2_ELASTIC_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_all_finite(params, 1)) return PLANAR2_ELASTIC_ERR_NONFINITE_INPUT;
+  arg[0] = x;
+  arg[1] = q_d;
+  arg[2] = dq_d;
+  arg[3] = ddq_d;
+  arg[4] = q3_d;
+  arg[5] = q4_d;
+  arg[6] = params;
+  res[0] = work + 0;
+  planar2_elastic_controller_passivity(arg, res, 0, work + 2, 0);
+  if (!planar2_elastic_all_finite(work + 0, 2)) return PLANAR2_ELASTIC_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 2; ++i) tau[i] = work[0 + i];
+  return PLANAR2_ELASTIC_OK;
+}
+
+int planar2_elastic_controller_passivity_work(planar2_elastic_int* sz_arg, planar2_elastic_int* sz_res, planar2_elastic_int* sz_iw, planar2_elastic_int* sz_w) {
+  if (sz_arg) *sz_arg = 7;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 6;
+  return 0;
+}
+
+planar2_elastic_int planar2_elastic_controller_passivity_n_in(void) { return 7; }
+
+planar2_elastic_int planar2_elastic_controller_passivity_n_out(void) { return 1; }
+
+const char* planar2_elastic_controller_passivity_name_in(planar2_elastic_int i) {
+  switch (i) {
+    case 0: return "x";
+    case 1: return "q_d";
+    case 2: return "dq_d";
+    case 3: return "ddq_d";
+    case 4: return "q3_d";
+    case 5: return "q4_d";
+    case 6: return "params";
+    default: return 0;
+  }
+}
+
+const char* planar2_elastic_controller_passivity_name_out(planar2_elastic_int i) {
+  switch (i) {
+    case 0: return "tau";
+    default: return 0;
+  }
+}
+
+const planar2_elastic_int* planar2_elastic_controller_passivity_sparsity_in(planar2_elastic_int i) {
+  switch (i) {
+    case 0: return planar2_elastic_controller_passivity_sp_in0;
+    case 1: return planar2_elastic_controller_passivity_sp_in1;
+    case 2: return planar2_elastic_controller_passivity_sp_in2;
+    case 3: return planar2_elastic_controller_passivity_sp_in3;
+    case 4: return planar2_elastic_controller_passivity_sp_in4;
+    case 5: return planar2_elastic_controller_passivity_sp_in5;
+    case 6: return planar2_elastic_controller_passivity_sp_in6;
+    default: return 0;
+  }
+}
+
+const planar2_elastic_int* planar2_elastic_controller_passivity_sparsity_out(planar2_elastic_int i) {
+  switch (i) {
+    case 0: return planar2_elastic_controller_passivity_sp_out0;
+    default: return 0;
+  }
+}
+#endif /* planar2_elastic_controller_passivity */

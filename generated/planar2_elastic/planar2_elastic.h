@@ -572,6 +572,30 @@ const char* planar2_elastic_controller_lqr_name_out(planar2_elastic_int i);
 const planar2_elastic_int* planar2_elastic_controller_lqr_sparsity_in(planar2_elastic_int i);
 const planar2_elastic_int* planar2_elastic_controller_lqr_sparsity_out(planar2_elastic_int i);
 
+/* controller_passivity: u = sat(tau_d + K_P (theta_d - theta) + K_D (dtheta_d - dtheta) + K_T (tau_J_d - tau_J) + K_S (dtau_J_d - dtau_J)), tau_J = link_force(x)
+ * inputs: x[8], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], params[1]
+ * outputs: tau[2]
+ * operations: 353
+ * work: PLANAR2_ELASTIC_CONTROLLER_PASSIVITY_SZ_WORK = 8 reals (64 bytes, flat); calls planar2_elastic_feedforward_body, planar2_elastic_controller_passivity_step1_body, the values between them in w
+ * stack: at most PLANAR2_ELASTIC_CONTROLLER_PASSIVITY_STACK_BOUND = 1464 bytes for the flat call, excluding libm
+ * float: relative error 1.1e-07, 7.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ */
+#define PLANAR2_ELASTIC_CONTROLLER_PASSIVITY_SZ_ARG 7
+#define PLANAR2_ELASTIC_CONTROLLER_PASSIVITY_SZ_RES 1
+#define PLANAR2_ELASTIC_CONTROLLER_PASSIVITY_SZ_IW 0
+#define PLANAR2_ELASTIC_CONTROLLER_PASSIVITY_SZ_W 6
+#define PLANAR2_ELASTIC_CONTROLLER_PASSIVITY_SZ_WORK 8
+#define PLANAR2_ELASTIC_CONTROLLER_PASSIVITY_STACK_BOUND 1464
+int planar2_elastic_controller_passivity(const planar2_elastic_real** arg, planar2_elastic_real** res, planar2_elastic_int* iw, planar2_elastic_real* w, int mem);
+int planar2_elastic_controller_passivity_flat(const planar2_elastic_real x[8], const planar2_elastic_real q_d[2], const planar2_elastic_real dq_d[2], const planar2_elastic_real ddq_d[2], const planar2_elastic_real q3_d[2], const planar2_elastic_real q4_d[2], const planar2_elastic_real params[1], planar2_elastic_real tau[2], planar2_elastic_real work[PLANAR2_ELASTIC_CONTROLLER_PASSIVITY_SZ_WORK]);
+int planar2_elastic_controller_passivity_work(planar2_elastic_int* sz_arg, planar2_elastic_int* sz_res, planar2_elastic_int* sz_iw, planar2_elastic_int* sz_w);
+planar2_elastic_int planar2_elastic_controller_passivity_n_in(void);
+planar2_elastic_int planar2_elastic_controller_passivity_n_out(void);
+const char* planar2_elastic_controller_passivity_name_in(planar2_elastic_int i);
+const char* planar2_elastic_controller_passivity_name_out(planar2_elastic_int i);
+const planar2_elastic_int* planar2_elastic_controller_passivity_sparsity_in(planar2_elastic_int i);
+const planar2_elastic_int* planar2_elastic_controller_passivity_sparsity_out(planar2_elastic_int i);
+
 #ifdef __cplusplus
 }
 #endif

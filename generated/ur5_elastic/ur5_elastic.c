@@ -12,7 +12,7 @@
 #define UR5_ELASTIC_OUT_OF_LINE
 #endif
 
-#if !defined(UR5_ELASTIC_SELECT) || defined(UR5_ELASTIC_WITH_DYNAMICS) || defined(UR5_ELASTIC_WITH_PSI) || defined(UR5_ELASTIC_WITH_PSI_INV) || defined(UR5_ELASTIC_WITH_ALPHA) || defined(UR5_ELASTIC_WITH_DECOUPLING) || defined(UR5_ELASTIC_WITH_ALPHA_DECOUPLING) || defined(UR5_ELASTIC_WITH_LINEARIZING_CONTROL) || defined(UR5_ELASTIC_WITH_FEEDFORWARD) || defined(UR5_ELASTIC_WITH_CONTROLLER) || defined(UR5_ELASTIC_WITH_CONTROLLER_CONTINUOUS) || defined(UR5_ELASTIC_WITH_FORWARD_KINEMATICS) || defined(UR5_ELASTIC_WITH_JACOBIAN) || defined(UR5_ELASTIC_WITH_OBSERVER_INIT) || defined(UR5_ELASTIC_WITH_OBSERVER_STEP) || defined(UR5_ELASTIC_WITH_DYNAMICS_LOAD) || defined(UR5_ELASTIC_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(UR5_ELASTIC_WITH_CONTROLLER_MOTOR_PD) || defined(UR5_ELASTIC_WITH_CONTROLLER_LQR)
+#if !defined(UR5_ELASTIC_SELECT) || defined(UR5_ELASTIC_WITH_DYNAMICS) || defined(UR5_ELASTIC_WITH_PSI) || defined(UR5_ELASTIC_WITH_PSI_INV) || defined(UR5_ELASTIC_WITH_ALPHA) || defined(UR5_ELASTIC_WITH_DECOUPLING) || defined(UR5_ELASTIC_WITH_ALPHA_DECOUPLING) || defined(UR5_ELASTIC_WITH_LINEARIZING_CONTROL) || defined(UR5_ELASTIC_WITH_FEEDFORWARD) || defined(UR5_ELASTIC_WITH_CONTROLLER) || defined(UR5_ELASTIC_WITH_CONTROLLER_CONTINUOUS) || defined(UR5_ELASTIC_WITH_FORWARD_KINEMATICS) || defined(UR5_ELASTIC_WITH_JACOBIAN) || defined(UR5_ELASTIC_WITH_OBSERVER_INIT) || defined(UR5_ELASTIC_WITH_OBSERVER_STEP) || defined(UR5_ELASTIC_WITH_DYNAMICS_LOAD) || defined(UR5_ELASTIC_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(UR5_ELASTIC_WITH_CONTROLLER_MOTOR_PD) || defined(UR5_ELASTIC_WITH_CONTROLLER_LQR) || defined(UR5_ELASTIC_WITH_CONTROLLER_PASSIVITY)
 static int ur5_elastic_all_finite(const ur5_elastic_real* v, int n) {
   int i;
   for (i = 0; i < n; ++i) {
@@ -22,7 +22,7 @@ static int ur5_elastic_all_finite(const ur5_elastic_real* v, int n) {
 }
 #endif
 
-#if !defined(UR5_ELASTIC_SELECT) || defined(UR5_ELASTIC_WITH_DYNAMICS) || defined(UR5_ELASTIC_WITH_PSI) || defined(UR5_ELASTIC_WITH_PSI_INV) || defined(UR5_ELASTIC_WITH_ALPHA) || defined(UR5_ELASTIC_WITH_DECOUPLING) || defined(UR5_ELASTIC_WITH_ALPHA_DECOUPLING) || defined(UR5_ELASTIC_WITH_LINEARIZING_CONTROL) || defined(UR5_ELASTIC_WITH_FEEDFORWARD) || defined(UR5_ELASTIC_WITH_CONTROLLER) || defined(UR5_ELASTIC_WITH_CONTROLLER_CONTINUOUS) || defined(UR5_ELASTIC_WITH_FORWARD_KINEMATICS) || defined(UR5_ELASTIC_WITH_JACOBIAN) || defined(UR5_ELASTIC_WITH_OBSERVER_INIT) || defined(UR5_ELASTIC_WITH_OBSERVER_STEP) || defined(UR5_ELASTIC_WITH_DYNAMICS_LOAD) || defined(UR5_ELASTIC_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(UR5_ELASTIC_WITH_CONTROLLER_MOTOR_PD) || defined(UR5_ELASTIC_WITH_CONTROLLER_LQR)
+#if !defined(UR5_ELASTIC_SELECT) || defined(UR5_ELASTIC_WITH_DYNAMICS) || defined(UR5_ELASTIC_WITH_PSI) || defined(UR5_ELASTIC_WITH_PSI_INV) || defined(UR5_ELASTIC_WITH_ALPHA) || defined(UR5_ELASTIC_WITH_DECOUPLING) || defined(UR5_ELASTIC_WITH_ALPHA_DECOUPLING) || defined(UR5_ELASTIC_WITH_LINEARIZING_CONTROL) || defined(UR5_ELASTIC_WITH_FEEDFORWARD) || defined(UR5_ELASTIC_WITH_CONTROLLER) || defined(UR5_ELASTIC_WITH_CONTROLLER_CONTINUOUS) || defined(UR5_ELASTIC_WITH_FORWARD_KINEMATICS) || defined(UR5_ELASTIC_WITH_JACOBIAN) || defined(UR5_ELASTIC_WITH_OBSERVER_INIT) || defined(UR5_ELASTIC_WITH_OBSERVER_STEP) || defined(UR5_ELASTIC_WITH_DYNAMICS_LOAD) || defined(UR5_ELASTIC_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(UR5_ELASTIC_WITH_CONTROLLER_MOTOR_PD) || defined(UR5_ELASTIC_WITH_CONTROLLER_LQR) || defined(UR5_ELASTIC_WITH_CONTROLLER_PASSIVITY)
 /* read in place of an input the caller passes as NULL (CasADi: all zeros) */
 static const ur5_elastic_real ur5_elastic_zeros[24] = {0};
 #endif
@@ -12403,8 +12403,8 @@ const ur5_elastic_int* ur5_elastic_linearizing_control_sparsity_out(ur5_elastic_
 #endif /* ur5_elastic_linearizing_control */
 
 /* ---- feedforward: theta_d = q_d + K^-1(w), w = M(q_d) ddq_d + N(q_d, dq_d); tau_d = B ddtheta_d + w + Dm dtheta_d + f(dtheta_d) */
-#if !defined(UR5_ELASTIC_SELECT) || defined(UR5_ELASTIC_WITH_FEEDFORWARD) || defined(UR5_ELASTIC_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(UR5_ELASTIC_WITH_CONTROLLER_LQR)
-/* also called by controller_feedforward_pd, controller_lqr */
+#if !defined(UR5_ELASTIC_SELECT) || defined(UR5_ELASTIC_WITH_FEEDFORWARD) || defined(UR5_ELASTIC_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(UR5_ELASTIC_WITH_CONTROLLER_LQR) || defined(UR5_ELASTIC_WITH_CONTROLLER_PASSIVITY)
+/* also called by controller_feedforward_pd, controller_lqr, controller_passivity */
 static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_feedforward_body(const ur5_elastic_real* x0, const ur5_elastic_real* x1, const ur5_elastic_real* x2, const ur5_elastic_real* x3, const ur5_elastic_real* x4, ur5_elastic_real* r0, ur5_elastic_real* r1, ur5_elastic_real* r2, ur5_elastic_real* r3) {
   ur5_elastic_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
   ur5_elastic_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
@@ -19363,3 +19363,234 @@ const ur5_elastic_int* ur5_elastic_controller_lqr_sparsity_out(ur5_elastic_int i
   }
 }
 #endif /* ur5_elastic_controller_lqr */
+
+/* ---- controller_passivity: u = sat(tau_d + K_P (theta_d - theta) + K_D (dtheta_d - dtheta) + K_T (tau_J_d - tau_J) + K_S (dtau_J_d - dtau_J)), tau_J = link_force(x) */
+#if !defined(UR5_ELASTIC_SELECT) || defined(UR5_ELASTIC_WITH_CONTROLLER_PASSIVITY)
+static const ur5_elastic_int ur5_elastic_controller_passivity_sp_in0[3] = {24, 1, 1};
+static const ur5_elastic_int ur5_elastic_controller_passivity_sp_in1[3] = {6, 1, 1};
+static const ur5_elastic_int ur5_elastic_controller_passivity_sp_in2[3] = {6, 1, 1};
+static const ur5_elastic_int ur5_elastic_controller_passivity_sp_in3[3] = {6, 1, 1};
+static const ur5_elastic_int ur5_elastic_controller_passivity_sp_in4[3] = {6, 1, 1};
+static const ur5_elastic_int ur5_elastic_controller_passivity_sp_in5[3] = {6, 1, 1};
+static const ur5_elastic_int ur5_elastic_controller_passivity_sp_out0[3] = {6, 1, 1};
+
+/* controller_passivity is composed of calls: ur5_elastic_feedforward_body, ur5_elastic_controller_passivity_step1_body */
+
+static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_controller_passivity_step1_body(const ur5_elastic_real* x0, const ur5_elastic_real* x1, const ur5_elastic_real* x2, const ur5_elastic_real* x3, const ur5_elastic_real* x4, const ur5_elastic_real* x5, ur5_elastic_real* r0) {
+  ur5_elastic_real w0, w1, w2, w3, w4, w5, w6, w7;
+  w0 = x0[12] - x0[0];
+  w0 = 6000.0 * w0;
+  w1 = x3[0] - x1[0];
+  w1 = 6000.0 * w1;
+  w0 = w1 - w0;
+  w0 = (-0.4728628049093847) * w0;
+  w1 = x4[0] - x0[18];
+  w1 = 414.29447819959387 * w1;
+  w2 = x3[0] - x0[12];
+  w2 = 7032.607654881895 * w2;
+  w2 = x5[0] + w2;
+  w1 = w2 + w1;
+  w0 = w1 + w0;
+  w1 = x0[18] - x0[6];
+  w1 = 6000.0 * w1;
+  w2 = x4[0] - x2[0];
+  w2 = 6000.0 * w2;
+  w1 = w2 - w1;
+  w1 = (-0.05818688831935071) * w1;
+  w0 = w0 + w1;
+  w1 = x0[13] - x0[1];
+  w1 = 6000.0 * w1;
+  w2 = x3[1] - x1[1];
+  w2 = 6000.0 * w2;
+  w1 = w2 - w1;
+  w1 = (-0.3948339432940845) * w1;
+  w2 = x4[1] - x0[19];
+  w2 = 385.73797119378884 * w2;
+  w3 = x3[1] - x0[13];
+  w3 = 6665.423333136063 * w3;
+  w3 = x5[1] + w3;
+  w2 = w3 + w2;
+  w1 = w2 + w1;
+  w2 = x0[19] - x0[7];
+  w2 = 6000.0 * w2;
+  w3 = x4[1] - x2[1];
+  w3 = 6000.0 * w3;
+  w2 = w3 - w2;
+  w2 = (-0.053355454212774066) * w2;
+  w1 = w1 + w2;
+  w2 = x0[14] - x0[2];
+  w2 = 4000.0 * w2;
+  w3 = x3[2] - x1[2];
+  w3 = 4000.0 * w3;
+  w2 = w3 - w2;
+  w2 = 0.4100680233376064 * w2;
+  w3 = x4[2] - x0[20];
+  w3 = 91.31052591379779 * w3;
+  w4 = x3[2] - x0[14];
+  w4 = 1578.9076176799488 * w4;
+  w4 = x5[2] + w4;
+  w3 = w4 + w3;
+  w2 = w3 + w2;
+  w3 = x0[20] - x0[8];
+  w3 = 4000.0 * w3;
+  w4 = x4[2] - x2[2];
+  w4 = 4000.0 * w4;
+  w3 = w4 - w3;
+  w3 = (-0.010542694881479527) * w3;
+  w2 = w2 + w3;
+  w3 = x0[15] - x0[3];
+  w3 = 700.0 * w3;
+  w4 = x3[3] - x1[3];
+  w4 = 700.0 * w4;
+  w3 = w4 - w3;
+  w3 = 0.22624509691333006 * w3;
+  w4 = x4[3] - x0[21];
+  w4 = 25.34324927766396 * w4;
+  w5 = x3[3] - x0[15];
+  w5 = 433.86449500024 * w5;
+  w5 = x5[3] + w5;
+  w4 = w5 + w4;
+  w3 = w4 + w3;
+  w4 = x0[21] - x0[9];
+  w4 = 700.0 * w4;
+  w5 = x4[3] - x2[3];
+  w5 = 700.0 * w5;
+  w4 = w5 - w4;
+  w4 = (-0.02320042641738474) * w4;
+  w3 = w3 + w4;
+  w4 = x0[16] - x0[4];
+  w4 = 700.0 * w4;
+  w5 = x3[4] - x1[4];
+  w5 = 700.0 * w5;
+  w4 = w5 - w4;
+  w4 = 0.19658755356055502 * w4;
+  w5 = x4[4] - x0[22];
+  w5 = 26.486770701987073 * w5;
+  w6 = x3[4] - x0[16];
+  w6 = 453.18719999999996 * w6;
+  w6 = x5[4] + w6;
+  w5 = w6 + w5;
+  w4 = w5 + w4;
+  w5 = x0[22] - x0[10];
+  w5 = 700.0 * w5;
+  w6 = x4[4] - x2[4];
+  w6 = 700.0 * w6;
+  w5 = w6 - w5;
+  w5 = (-0.024859699440474593) * w5;
+  w4 = w4 + w5;
+  w5 = x0[17] - x0[5];
+  w5 = 700.0 * w5;
+  w6 = x3[5] - x1[5];
+  w6 = 700.0 * w6;
+  w5 = w6 - w5;
+  w5 = 1.176869768356807 * w5;
+  w6 = x4[5] - x0[23];
+  w6 = 4.087690193510187 * w6;
+  w7 = x3[5] - x0[17];
+  w7 = 75.41835703264002 * w7;
+  w7 = x5[5] + w7;
+  w6 = w7 + w6;
+  w5 = w6 + w5;
+  w6 = x0[23] - x0[11];
+  w6 = 700.0 * w6;
+  w7 = x4[5] - x2[5];
+  w7 = 700.0 * w7;
+  w6 = w7 - w6;
+  w6 = 0.012646642489314104 * w6;
+  w5 = w5 + w6;
+  if (r0) {
+    r0[0] = w0;
+    r0[1] = w1;
+    r0[2] = w2;
+    r0[3] = w3;
+    r0[4] = w4;
+    r0[5] = w5;
+  }
+}
+
+static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_controller_passivity_body(const ur5_elastic_real* x0, const ur5_elastic_real* x1, const ur5_elastic_real* x2, const ur5_elastic_real* x3, const ur5_elastic_real* x4, const ur5_elastic_real* x5, ur5_elastic_real* r0, ur5_elastic_real* w) {
+  ur5_elastic_feedforward_body(x1, x2, x3, x4, x5, w, w + 6, 0, w + 12);
+  ur5_elastic_controller_passivity_step1_body(x0, x1, x2, w, w + 6, w + 12, r0);
+}
+
+int ur5_elastic_controller_passivity(const ur5_elastic_real** arg, ur5_elastic_real** res, ur5_elastic_int* iw, ur5_elastic_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  if (!w) return 1; /* the 18 reals of w that _work reports hold the values between the calls */
+  ur5_elastic_controller_passivity_body(arg[0] ? arg[0] : ur5_elastic_zeros, arg[1] ? arg[1] : ur5_elastic_zeros, arg[2] ? arg[2] : ur5_elastic_zeros, arg[3] ? arg[3] : ur5_elastic_zeros, arg[4] ? arg[4] : ur5_elastic_zeros, arg[5] ? arg[5] : ur5_elastic_zeros, res[0], w);
+  return 0;
+}
+
+int ur5_elastic_controller_passivity_flat(const ur5_elastic_real x[24], const ur5_elastic_real q_d[6], const ur5_elastic_real dq_d[6], const ur5_elastic_real ddq_d[6], const ur5_elastic_real q3_d[6], const ur5_elastic_real q4_d[6], ur5_elastic_real tau[6], ur5_elastic_real work[UR5_ELASTIC_CONTROLLER_PASSIVITY_SZ_WORK]) {
+  const ur5_elastic_real* arg[6];
+  ur5_elastic_real* res[1];
+  int i;
+  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !tau) return UR5_ELASTIC_ERR_NULL_ARGUMENT;
+  if (!ur5_elastic_all_finite(x, 24)) return UR5_ELASTIC_ERR_NONFINITE_INPUT;
+  if (!ur5_elastic_all_finite(q_d, 6)) return UR5_ELASTIC_ERR_NONFINITE_INPUT;
+  if (!ur5_elastic_all_finite(dq_d, 6)) return UR5_ELASTIC_ERR_NONFINITE_INPUT;
+  if (!ur5_elastic_all_finite(ddq_d, 6)) return UR5_ELASTIC_ERR_NONFINITE_INPUT;
+  if (!ur5_elastic_all_finite(q3_d, 6)) return UR5_ELASTIC_ERR_NONFINITE_INPUT;
+  if (!ur5_elastic_all_finite(q4_d, 6)) return UR5_ELASTIC_ERR_NONFINITE_INPUT;
+  arg[0] = x;
+  arg[1] = q_d;
+  arg[2] = dq_d;
+  arg[3] = ddq_d;
+  arg[4] = q3_d;
+  arg[5] = q4_d;
+  res[0] = work + 0;
+  ur5_elastic_controller_passivity(arg, res, 0, work + 6, 0);
+  if (!ur5_elastic_all_finite(work + 0, 6)) return UR5_ELASTIC_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 6; ++i) tau[i] = work[0 + i];
+  return UR5_ELASTIC_OK;
+}
+
+int ur5_elastic_controller_passivity_work(ur5_elastic_int* sz_arg, ur5_elastic_int* sz_res, ur5_elastic_int* sz_iw, ur5_elastic_int* sz_w) {
+  if (sz_arg) *sz_arg = 6;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 18;
+  return 0;
+}
+
+ur5_elastic_int ur5_elastic_controller_passivity_n_in(void) { return 6; }
+
+ur5_elastic_int ur5_elastic_controller_passivity_n_out(void) { return 1; }
+
+const char* ur5_elastic_controller_passivity_name_in(ur5_elastic_int i) {
+  switch (i) {
+    case 0: return "x";
+    case 1: return "q_d";
+    case 2: return "dq_d";
+    case 3: return "ddq_d";
+    case 4: return "q3_d";
+    case 5: return "q4_d";
+    default: return 0;
+  }
+}
+
+const char* ur5_elastic_controller_passivity_name_out(ur5_elastic_int i) {
+  switch (i) {
+    case 0: return "tau";
+    default: return 0;
+  }
+}
+
+const ur5_elastic_int* ur5_elastic_controller_passivity_sparsity_in(ur5_elastic_int i) {
+  switch (i) {
+    case 0: return ur5_elastic_controller_passivity_sp_in0;
+    case 1: return ur5_elastic_controller_passivity_sp_in1;
+    case 2: return ur5_elastic_controller_passivity_sp_in2;
+    case 3: return ur5_elastic_controller_passivity_sp_in3;
+    case 4: return ur5_elastic_controller_passivity_sp_in4;
+    case 5: return ur5_elastic_controller_passivity_sp_in5;
+    default: return 0;
+  }
+}
+
+const ur5_elastic_int* ur5_elastic_controller_passivity_sparsity_out(ur5_elastic_int i) {
+  switch (i) {
+    case 0: return ur5_elastic_controller_passivity_sp_out0;
+    default: return 0;
+  }
+}
+#endif /* ur5_elastic_controller_passivity */

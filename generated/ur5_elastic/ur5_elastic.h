@@ -524,6 +524,30 @@ const char* ur5_elastic_controller_lqr_name_out(ur5_elastic_int i);
 const ur5_elastic_int* ur5_elastic_controller_lqr_sparsity_in(ur5_elastic_int i);
 const ur5_elastic_int* ur5_elastic_controller_lqr_sparsity_out(ur5_elastic_int i);
 
+/* controller_passivity: u = sat(tau_d + K_P (theta_d - theta) + K_D (dtheta_d - dtheta) + K_T (tau_J_d - tau_J) + K_S (dtau_J_d - dtau_J)), tau_J = link_force(x)
+ * inputs: x[24], q_d[6], dq_d[6], ddq_d[6], q3_d[6], q4_d[6]
+ * outputs: tau[6]
+ * operations: 2417
+ * work: UR5_ELASTIC_CONTROLLER_PASSIVITY_SZ_WORK = 24 reals (192 bytes, flat); calls ur5_elastic_feedforward_body, ur5_elastic_controller_passivity_step1_body, the values between them in w
+ * stack: at most UR5_ELASTIC_CONTROLLER_PASSIVITY_STACK_BOUND = 4696 bytes for the flat call, excluding libm
+ * float: relative error 1.5e-07, 6.8 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ */
+#define UR5_ELASTIC_CONTROLLER_PASSIVITY_SZ_ARG 6
+#define UR5_ELASTIC_CONTROLLER_PASSIVITY_SZ_RES 1
+#define UR5_ELASTIC_CONTROLLER_PASSIVITY_SZ_IW 0
+#define UR5_ELASTIC_CONTROLLER_PASSIVITY_SZ_W 18
+#define UR5_ELASTIC_CONTROLLER_PASSIVITY_SZ_WORK 24
+#define UR5_ELASTIC_CONTROLLER_PASSIVITY_STACK_BOUND 4696
+int ur5_elastic_controller_passivity(const ur5_elastic_real** arg, ur5_elastic_real** res, ur5_elastic_int* iw, ur5_elastic_real* w, int mem);
+int ur5_elastic_controller_passivity_flat(const ur5_elastic_real x[24], const ur5_elastic_real q_d[6], const ur5_elastic_real dq_d[6], const ur5_elastic_real ddq_d[6], const ur5_elastic_real q3_d[6], const ur5_elastic_real q4_d[6], ur5_elastic_real tau[6], ur5_elastic_real work[UR5_ELASTIC_CONTROLLER_PASSIVITY_SZ_WORK]);
+int ur5_elastic_controller_passivity_work(ur5_elastic_int* sz_arg, ur5_elastic_int* sz_res, ur5_elastic_int* sz_iw, ur5_elastic_int* sz_w);
+ur5_elastic_int ur5_elastic_controller_passivity_n_in(void);
+ur5_elastic_int ur5_elastic_controller_passivity_n_out(void);
+const char* ur5_elastic_controller_passivity_name_in(ur5_elastic_int i);
+const char* ur5_elastic_controller_passivity_name_out(ur5_elastic_int i);
+const ur5_elastic_int* ur5_elastic_controller_passivity_sparsity_in(ur5_elastic_int i);
+const ur5_elastic_int* ur5_elastic_controller_passivity_sparsity_out(ur5_elastic_int i);
+
 #ifdef __cplusplus
 }
 #endif

@@ -15,14 +15,16 @@ from ..errors import UserError
 from ..families import build_model as build_family_model
 from ..families.model import BuiltModel
 from ..families.samples import check_finite
+from ..spec.laws import LawDeclaration
 from ..spec.schema import ModelSpec
 from .gains import pd_gains
 from .law import Law
+from . import passivity
 from .lqr import SCALES, lqr_gain, lqr_law
 from .motor_side import motor_side
 from .pd import pd_law
 
-KINDS = {"feedforward_pd": "tracking", "motor_pd": "regulation", "lqr": "tracking"}
+KINDS = {"feedforward_pd": "tracking", "motor_pd": "regulation", "lqr": "tracking", "passivity": "tracking"}
 
 
 def _uses(law: str, side) -> tuple[str, ...]:
@@ -31,6 +33,33 @@ def _uses(law: str, side) -> tuple[str, ...]:
     references = ", ".join(name for c in side.channels for name in (c.reference, c.reference_rate, c.nominal))
     return (f"{side.reference.name}{at}: {references}", "x: " + ", ".join(
         f"{c.name}, d{c.name}" for c in side.channels))
+
+
+def _pd(model: BuiltModel, side, declared: LawDeclaration) -> tuple:
+    gains, rules = pd_gains(model, side, declared)
+    return pd_law(model, side, declared.name, dict(gains)), gains, rules
+
+
+def _lqr(model: BuiltModel, side, declared: LawDeclaration) -> tuple:
+    k, scales = lqr_gain(model, side, declared)
+    gains = (("K", tuple(tuple(float(v) for v in row) for row in k)),) + tuple(
+        (key, tuple(float(v) for v in values)) for key, values in scales.items())
+    rules = (("K", "dlqr of the ZOH linearization at rest at home"),) + tuple(
+        (key, "given" if declared.gain(key) else f"default {SCALES[key]:g}") for key in scales)
+    return lqr_law(model, side, k), gains, rules
+
+
+def _passivity(model: BuiltModel, side, declared: LawDeclaration) -> tuple:
+    why = passivity.applies(model, side)
+    if why:
+        raise UserError(f"the law passivity does not apply to {model.spec.name}: {why}", declared.location,
+                        "Leave it out of control.laws.")
+    gains, rules = passivity.passivity_gains(model, side, declared)
+    return passivity.passivity_law(model, side, dict(gains)), gains, rules
+
+
+# each law: (model, its motor side, the declaration) -> (the generated function, its gains, their rules)
+BUILDERS = {"feedforward_pd": _pd, "motor_pd": _pd, "lqr": _lqr, "passivity": _passivity}
 
 
 def with_laws(model: BuiltModel) -> BuiltModel:
@@ -43,16 +72,8 @@ def with_laws(model: BuiltModel) -> BuiltModel:
         if isinstance(side, str):
             raise UserError(f"the law {declared.name} does not apply to {model.spec.name}: {side}", declared.location,
                             "Leave it out of control.laws.")
-        if declared.name == "lqr":
-            k, scales = lqr_gain(model, side, declared)
-            gains = (("K", tuple(tuple(float(v) for v in row) for row in k)),) + tuple(
-                (key, tuple(float(v) for v in values)) for key, values in scales.items())
-            rules = (("K", "dlqr of the ZOH linearization at rest at home"),) + tuple(
-                (key, "given" if declared.gain(key) else f"default {SCALES[key]:g}") for key in scales)
-            functions.append(lqr_law(model, side, k))
-        else:
-            gains, rules = pd_gains(model, side, declared)
-            functions.append(pd_law(model, side, declared.name, dict(gains)))
+        function, gains, rules = BUILDERS[declared.name](model, side, declared)
+        functions.append(function)
         laws.append(Law(declared.name, functions[-1].name, KINDS[declared.name], _uses(declared.name, side), gains,
                         rules))
     check_finite(dataclasses.replace(model, functions=tuple(functions)))

@@ -30,7 +30,7 @@ OWN_LAW = {"rigid": "computed_torque", "elastic": "feedback_linearization", "vsa
 # the laws a model may declare beyond its own, each with the gain keys it takes
 PD_GAINS = ("kp", "kd", "omega", "zeta", "kp_k", "kd_k", "kp_s", "kd_s")  # _k, _s: a vsa's k, an antagonistic s
 LQR_SCALES = ("q_scale", "dq_scale", "motor_scale", "dmotor_scale", "u_scale")  # Bryson's x̄, ū
-EXTRA_LAWS = {"feedforward_pd": PD_GAINS, "motor_pd": PD_GAINS, "lqr": LQR_SCALES}
+EXTRA_LAWS = {"feedforward_pd": PD_GAINS, "motor_pd": PD_GAINS, "lqr": LQR_SCALES, "passivity": ("kp", "kd", "kt", "ks")}
 MAX_GAIN = 1e9  # a gain beyond this is a unit error (N m/rad): the Panda's springs are 6e3
 MAX_OMEGA = 1e5  # rad/s: a motor loop faster than 16 kHz cannot be sampled by any firmware rate vsagen takes
 
@@ -56,12 +56,22 @@ def _numbers(node: Node, n: int, key: str, bound: float) -> tuple[float, ...]:
     return values
 
 
+def _signed(node: Node, n: int, key: str) -> tuple[float, ...]:
+    """passivity's K_T: B_θ = B / (1 + K_T) must stay positive, so K_T > −1 (and at most MAX_GAIN)."""
+    values = tuple(item.number() for item in node.sequence(n)) if node.is_sequence() else (node.number(),) * n
+    if any(not -1 < v <= MAX_GAIN for v in values):
+        raise node.error(f"{key} must be in (-1, {MAX_GAIN:g}] for every joint (the motor inertia the loop sees, "
+                         f"B / (1 + {key}), positive), found {list(values)}")
+    return values
+
+
 def _gains(law: str, node: Node, n: int) -> tuple[tuple[str, tuple[float, ...]], ...]:
     fields = node.mapping(EXTRA_LAWS[law])
     if ("kp" in fields or "kd" in fields) and ("omega" in fields or "zeta" in fields):  # (PD laws)
         raise node.error(f"give {law}'s kp and kd, or its omega and zeta, not both")
     bounds = {"omega": MAX_OMEGA, "zeta": 10.0}
-    return tuple((key, _numbers(item, n, key, bounds.get(key, MAX_GAIN))) for key, item in fields.items())
+    return tuple((key, _signed(item, n, key) if (law, key) == ("passivity", "kt") else
+                  _numbers(item, n, key, bounds.get(key, MAX_GAIN))) for key, item in fields.items())
 
 
 def parse(node: Node | None, family: str, n: int) -> tuple[LawDeclaration, ...]:

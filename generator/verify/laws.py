@@ -3,6 +3,7 @@ channel c of the motor side (θ; k or s beside it):
 
     feedforward_pd at x_d + δ:  u_c = sat(u_c,d − K_P,c δx_c − K_D,c δẋ_c),  x_d the feedforward's state
     lqr at x_d + δ:             u = sat(u_d − K δx)
+    passivity at x_d + δ:       u = sat(τ_d − K_P δθ − K_D δθ̇ − K_T δτ_J − K_S δτ̇_J),  τ_J the link force
     motor_pd at x̄ + δ:          u_c = sat(ū_c,d − K_P,c δx_c − K_D,c δẋ_c),  x̄ its static solution
     motor_pd's equilibrium:     dynamics(x̄, ū_d) = 0
 
@@ -13,6 +14,7 @@ and its signs are each checked.
 
 from __future__ import annotations
 
+import casadi as ca
 import numpy as np
 
 from ..families.load import LOAD_INPUT
@@ -47,9 +49,25 @@ def _point(model: BuiltModel, side: MotorSide, sampler: Sampler, regulation: boo
     return values, p, x, u
 
 
-def _expected(model: BuiltModel, side: MotorSide, gains: dict, u_d: np.ndarray, delta: np.ndarray) -> np.ndarray:
-    """sat(u_d − K δx) (lqr, its matrix K) or sat(u_d − K_P δx − K_D δẋ) per channel (the PD laws)."""
+def _joint_torque(model: BuiltModel, x: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """τ_J = F(x) of the model's link force and its rate along (q̇, 0, θ̇, 0), by CasADi here (not the C)."""
+    force, n = model.link_force, model.spec.n
+    xs = ca.SX.sym("x", x.size)
+    pp = [ca.DM(np.concatenate([p, np.zeros(force.size1_in(2) - p.size)]))] if force.n_in() == 3 else []
+    tau = force(xs, ca.DM.zeros(force.size1_in(1)), *pp)
+    rate = ca.jtimes(tau, xs, ca.vertcat(xs[n:2 * n], ca.DM.zeros(n), xs[3 * n:4 * n], ca.DM.zeros(n)))
+    out = ca.Function("joint_torque", [xs], [tau, rate])(x)
+    return np.array(out[0]).ravel(), np.array(out[1]).ravel()
+
+
+def _expected(model: BuiltModel, side: MotorSide, gains: dict, u_d: np.ndarray, delta: np.ndarray,
+              x_d: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """sat(u_d − K δx) (lqr, its matrix K), sat(u_d − K_P δx − K_D δẋ) per channel (the PD laws), and for
+    passivity − K_T δτ_J − K_S δτ̇_J beside the PD terms (δτ_J = F(x_d + δ) − F(x_d), F the link force)."""
     u = u_d - gains["K"] @ delta if "K" in gains else u_d.copy()
+    if "kt" in gains:
+        (tau, rate), (tau_d, rate_d) = _joint_torque(model, x_d + delta, p), _joint_torque(model, x_d, p)
+        u -= gains["kt"] * (tau - tau_d) + gains["ks"] * (rate - rate_d)
     for k, c in enumerate(side.channels):
         rows = slice(c.output, c.output + c.size)
         if "K" not in gains:
@@ -80,13 +98,15 @@ def laws(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) -> lis
                     delta[c.position:c.position + c.size] = 0.01 * sampler.rng.standard_normal(c.size)
                     delta[c.rate:c.rate + c.size] = 0.1 * sampler.rng.standard_normal(c.size)
             u = call(law.function, x_d + delta, *[values.get(name, np.zeros(0)) for name in inputs], p=p)[0]
-            identity.append(relative_error(u, _expected(model, side, gains, u_d, delta)))
-            if regulation and k % 2 == 0 and np.array_equal(_expected(model, side, gains, u_d, delta), u_d):
+            expected = _expected(model, side, gains, u_d, delta, x_d, p)
+            identity.append(relative_error(u, expected))
+            if regulation and k % 2 == 0 and np.array_equal(expected, u_d):
                 dx = call("dynamics_load", x_d, u_d, values[LOAD_INPUT], p=p)[0] if side.load else \
                     call("dynamics", x_d, u_d, p=p)[0]
                 equilibrium.append(relative_error(dx, np.zeros_like(dx), u_d))
         point = "the static solution x_bar" if regulation else "the feedforward's x_d"
-        rule = "sat(u_d - K delta)" if law.name == "lqr" else "sat(u_d - K_P delta - K_D d(delta)/dt) per channel"
+        rule = {"lqr": "sat(u_d - K delta)", "passivity": "sat(u_d - K_P delta - K_D d(delta)/dt - K_T dtau_J - K_S "
+                "d(dtau_J)/dt)"}.get(law.name, "sat(u_d - K_P delta - K_D d(delta)/dt) per channel")
         results.append(measured(f"{law.function} at {point} + delta = {rule}", worst(identity), IDENTITY_TOLERANCE))
         if regulation:
             results.append(measured(f"{law.function}'s equilibrium: dynamics(x_bar, u_bar) = 0", worst(equilibrium),
