@@ -134,6 +134,9 @@ elastic:                         # joints 1-4
   motor_inertia: [0.4, 0.4, 0.3, 0.3]
   motor_damping: 0.2
 control:
+  # laws beside feedback linearization (controller_<law>): the feedforward with a PD on each motor channel
+  # (the rigid joints' torque servo carrying a PD on their links) and the PD with gravity compensation
+  laws: [feedback_linearization, feedforward_pd, motor_pd]
   # closed-loop poles of the tracking error: e^(4) + P3 e^(3) + ... + P0 e = 0, per joint (the wrist too)
   tracking: {poles: [-20, -20, -20, -20]}
 # `vsagen simulate` default: from the ready pose, every joint moves 0.2 rad rest-to-rest, at 1 kHz:

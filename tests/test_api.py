@@ -261,3 +261,17 @@ def test_the_api_refuses_a_precision_that_is_no_c_type(tmp_path):
         with pytest.raises(ValueError, match="precision must be 'double' or 'float'"):
             model.build(tmp_path / "out", precision=precision)
     assert not (tmp_path / "out").exists()
+
+
+def test_check_changed_checks_a_model_link_that_leaves_the_tree(tmp_path, monkeypatch, capsys):
+    """The fourth outside re-run of issue 43: models/bad.yaml -> ../docs/bad.yaml was skipped by the hook
+    ('neither a model file ... skipped', exit 0) because the link was resolved before the test for models/;
+    now it is a changed model file, and its check fails (the loader does not read through a link leaving
+    the tree)."""
+    monkeypatch.chdir(_project(tmp_path))
+    Path("docs").mkdir(exist_ok=True)
+    Path("docs/bad.yaml").write_text("name: bad\nfamily: rigid\nlinks: 5\n")
+    Path("models/bad.yaml").symlink_to("../docs/bad.yaml")
+    assert main(["check", "--changed", "models/bad.yaml"]) in (1, 2)
+    err = capsys.readouterr().err
+    assert "skipped" not in err and "models/bad.yaml" in err

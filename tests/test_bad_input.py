@@ -361,13 +361,13 @@ def test_bad_range(tmp_path, capsys):
 
 def test_kp_without_kv(tmp_path, capsys):
     text = mutate(RIGID, "computed_torque: {omega_n: 20, zeta: 1}", "computed_torque: {kp: 100}")
-    run_bad(tmp_path, capsys, text, line=line_of(text, "computed_torque"), field="control.computed_torque",
+    run_bad(tmp_path, capsys, text, line=line_of(text, "computed_torque: {"), field="control.computed_torque",
             contains=("'kp' and 'kv'",))
 
 
 def test_negative_gain(tmp_path, capsys):
     text = mutate(RIGID, "computed_torque: {omega_n: 20, zeta: 1}", "computed_torque: {kp: 100, kv: [20, -1]}")
-    run_bad(tmp_path, capsys, text, line=line_of(text, "computed_torque"), field="control.computed_torque.kv",
+    run_bad(tmp_path, capsys, text, line=line_of(text, "computed_torque: {"), field="control.computed_torque.kv",
             contains=("must be positive",))
 
 

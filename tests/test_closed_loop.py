@@ -22,7 +22,7 @@ import pytest
 from conftest import ROOT, built
 from vsagen.cli import main
 from vsagen.emit.codegen import render
-from vsagen.families import build_model
+from vsagen.laws import build_model
 from vsagen.spec import experiment as experiments
 from vsagen.spec.limits import Limit
 from vsagen.tools.closed_loop.compiled import ClosedLoop, compile_source

@@ -74,8 +74,8 @@ def test_manifest_contract():
     assert names == ["dynamics", "mass_matrix", "bias", "gravity", "coriolis", "inverse_dynamics",
                      "forward_dynamics", "computed_torque", "regressor", "adaptive_step", "forward_kinematics",
                      "jacobian", "observer_init", "observer_step", "dynamics_load", "controller_feedforward_pd",
-                     "controller_motor_pd"]
-    assert [law["name"] for law in manifest["laws"]] == ["computed_torque", "feedforward_pd", "motor_pd"]
+                     "controller_motor_pd", "controller_lqr"]
+    assert [law["name"] for law in manifest["laws"]] == ["computed_torque", "feedforward_pd", "motor_pd", "lqr"]
     assert manifest["laws"][1]["function"] == "controller_feedforward_pd" and manifest["laws"][2]["kind"] == "regulation"
     assert manifest["frames"] == ["link2"]
     for f in manifest["functions"]:

@@ -23,7 +23,7 @@ import pytest
 from conftest import ROOT, built
 from vsagen.cli import main
 from vsagen.emit.codegen import render
-from vsagen.families import build_model
+from vsagen.laws import build_model
 from vsagen.families.load import LOAD_INPUT
 from vsagen.families.samples import arguments, evaluate
 from vsagen.spec.sampling import Sampler

@@ -20,7 +20,7 @@ from conftest import ROOT, built
 from test_bad_input import mutate, run_bad
 from vsagen.cli import main
 from vsagen.emit.codegen import render
-from vsagen.families import build_model
+from vsagen.laws import build_model
 from vsagen.linearize.engine import ControlAffineSystem, OutputBlock, linearize
 from vsagen.linearize.zero_dynamics import ZeroDynamics, describe, zero_dynamics
 from vsagen.spec.schema import load_spec

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from conftest import ROOT
 from vsagen.cli import main
-from vsagen.families import build_model
+from vsagen.laws import build_model
 from vsagen.spec.schema import load_spec
 from vsagen.verify.results import relative_error, worst
 

@@ -43,7 +43,10 @@ FLOAT_FACTOR = 16.0
 # tau[0] = [Q^-1 (v - alpha)]_0 sums 6.5e3, -8.0e3, 1.5e3 and -2.4 into -104.5 (|terms| / |sum| 153),
 # so float rounding inside is about 6e-8 * 1.6e4 = 1e-3 while the input spread gives 5e-5: worst
 # error / spread 17.0 (5.0 before the jets' a = v' + gamma form rounded the same sums differently).
-FLOAT_FACTORS = {"planar2_elastic_complete": 1024.0, "panda_mixed": 64.0, "planar3_mixed": 64.0}
+# panda_elastic: its controller_lqr adds K (x_d - x) with |K| up to 6e4 to the feedforward: the float
+# feedforward's own rounding of theta_d (inside the graph, not an input) is amplified by K; at step 1 joint 6
+# sums to 2.0e3 N m with an error of 1.09e-2 against a spread-based 1.02e-2: worst error / spread 17.1.
+FLOAT_FACTORS = {"planar2_elastic_complete": 1024.0, "panda_mixed": 64.0, "planar3_mixed": 64.0, "panda_elastic": 32.0}
 PERTURBATIONS = 8
 STACK_TARGETS = {"panda_elastic": 8192, "planar2_elastic": 2048}
 

@@ -15,7 +15,7 @@ import pytest
 from conftest import ROOT
 from vsagen.emit.codegen import render
 from vsagen.emit.writer import write_output
-from vsagen.families import build_model
+from vsagen.laws import build_model
 from vsagen.families.samples import arguments
 from vsagen.spec.actuators import NEWTON_EPSILONS, newton_tolerance
 from vsagen.spec.sampling import Sampler

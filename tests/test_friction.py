@@ -15,7 +15,7 @@ import pytest
 from conftest import ROOT, built
 from vsagen.cli import main
 from vsagen.emit.codegen import render
-from vsagen.families import build_model
+from vsagen.laws import build_model
 from vsagen.spec.schema import load_spec
 from vsagen.tools import simulate
 from vsagen.tools.simulate.controller import compile_library

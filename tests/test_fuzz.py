@@ -21,7 +21,7 @@ from conftest import MODELS, ROOT
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from vsagen.errors import UserError
-from vsagen.families import build_model
+from vsagen.laws import build_model
 from vsagen.spec.expressions import ExpressionError, parse
 from vsagen.spec.schema import load_spec
 

@@ -13,7 +13,7 @@ import pytest
 from conftest import ROOT, built
 from vsagen.emit.codegen import render
 from vsagen.emit.writer import write_output
-from vsagen.families import build_model
+from vsagen.laws import build_model
 from vsagen.families.model import GUARD_STATUSES
 from vsagen.spec.sampling import Sampler
 from vsagen.spec.schema import load_spec

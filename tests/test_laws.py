@@ -168,6 +168,27 @@ def test_passivity_refused_where_the_joint_torque_has_a_stiffness_state(tmp_path
             contains=("the law passivity does not apply", "depends on the stiffness state"))
 
 
+def test_a_mixed_arms_rigid_joints_servo_their_torque_with_a_link_pd():
+    """panda_mixed's feedforward_pd: on a rigid joint j the law commands the compensator's τ_r'' toward
+    τ_r,d + K_P,q (q_d − q) + K_D,q (q̇_d − q̇): a link error δq_j moves u by −K_P,τ K_P,q δq_j in that row only,
+    and the elastic joints' rows by nothing (their PD is on θ)."""
+    model = built(ROOT / "models" / "panda_mixed.yaml")
+    law = _law(model, "feedforward_pd")
+    g = {key: np.array(v) for key, v in law.gains}
+    from vsagen.families.samples import arguments
+    generated = model.generated(law.function)
+    args = arguments(model, generated, Sampler(model.spec, 5, model.extra_state))
+    rigid = model.spec.joints("rigid")
+    step = np.zeros_like(args[0])
+    step[rigid[0]] = 1e-3
+    u0 = np.array(generated.function(*args)).ravel()
+    moved = np.array(generated.function(args[0] + step, *args[1:])).ravel()
+    nu_elastic = len(model.spec.joints("elastic", "vsa"))
+    expected = np.zeros_like(u0)
+    expected[nu_elastic] = -g["kp_tau_r"][0] * g["kp_q"][0] * 1e-3
+    np.testing.assert_allclose(moved - u0, expected, atol=1e-9 * max(1.0, np.abs(u0).max()))
+
+
 def test_zoh_and_expm_against_closed_forms():
     """exp of a rotation generator is the rotation; ZOH of the double integrator is [[1, T], [0, 1]], [T²/2, T]."""
     from vsagen.laws.riccati import expm, zoh
@@ -221,7 +242,6 @@ def test_bad_law_declarations(tmp_path, capsys, change, where, message):
 
 
 @pytest.mark.parametrize("model, reason", [
-    ("planar3_mixed", "a rigid joint's torque is a state of its compensator"),
     ("planar2_elastic_complete", "the complete design model's law commands"),
     ("planar2_elastic_damped", "integrates a deflection state of its own"),
     ("planar2_elastic_tip", "declared outputs"),

@@ -15,7 +15,7 @@ import pytest
 from conftest import ROOT
 from vsagen.cli import main
 from vsagen.errors import UserError
-from vsagen.families import build_model
+from vsagen.laws import build_model
 from vsagen.spec.schema import load_spec
 from vsagen.tools.margins import loop_analysis, loop_margins, margin_lines, quantities
 from vsagen.tools.simulate.plant import build_plant

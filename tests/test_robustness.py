@@ -91,8 +91,8 @@ def test_the_same_figures_on_a_real_cluster(tmp_path, capsys):
     ("planar2_closed_form", ["--uncertainty", "mass=0.1"], "option --uncertainty:"),
     ("planar2_elastic", ["--uncertainty", "params.m2=1.8:1.2"], "option --uncertainty:"),
     ("planar2_elastic", ["--uncertainty", "mass=0.1", "--samples", "0"], "option --samples: must be in [1, 100000]"),
-    ("planar2_elastic", ["--uncertainty", "mass=0.1", "--law", "passivity"], "option --law: planar2_elastic has no "
-                                                                             "law 'passivity'"),
+    ("planar2_elastic", ["--uncertainty", "mass=0.1", "--law", "composite"], "option --law: planar2_elastic has no "
+                                                                             "law 'composite'"),
     ("planar2_elastic", [], "planar2_elastic: no uncertainty to study"),
 ])
 def test_bad_input_is_refused(tmp_path, capsys, model, options, message):

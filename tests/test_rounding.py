@@ -11,7 +11,7 @@ import pytest
 from conftest import ROOT
 from vsagen.emit.codegen import render
 from vsagen.emit.writer import write_output
-from vsagen.families import build_model
+from vsagen.laws import build_model
 from vsagen.spec.schema import load_spec
 from vsagen.verify import check as check_stage
 from vsagen.verify.ccompile import Library

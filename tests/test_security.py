@@ -26,7 +26,7 @@ from hypothesis import strategies as st
 from vsagen.cli import main
 from vsagen.emit import escape, writer
 from vsagen.emit.codegen import render
-from vsagen.families import build_model
+from vsagen.laws import build_model
 from vsagen.spec.schema import load_spec
 from vsagen.spec.urdf_import import import_urdf
 from vsagen.verify.check import run_checks
@@ -543,3 +543,18 @@ def test_simulate_and_retime_never_write_through_a_committed_link(tmp_path, monk
     retimed.symlink_to(victim)
     assert main(["retime", str(ROOT / "models" / "planar2_vsa.yaml"), "-o", str(tree)]) == 2
     assert victim.read_text() == "precious\n"
+
+
+def test_a_link_leaving_its_git_checkout_is_refused_from_any_working_directory(tmp_path, monkeypatch, capsys):
+    """The fourth outside re-run of issue 43: `cd elsewhere && vsagen info $WORKSPACE/models/l1.yaml`, l1.yaml a
+    committed link to a secret outside the checkout, printed the secret: the guard was relative to the working
+    directory only. A link inside a git checkout (a directory with .git) may not leave that checkout."""
+    tree, secret = _checkout(tmp_path, monkeypatch)
+    (tree / ".git").mkdir()
+    (tree / "models" / "l1.yaml").symlink_to(secret)
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    assert main(["info", str(tree / "models" / "l1.yaml")]) == 2
+    err = capsys.readouterr().err
+    assert "symbolic link" in err and "git checkout" in err and "TOKEN" not in err

@@ -14,7 +14,7 @@ import pytest
 from conftest import ROOT, built
 from vsagen.cli import main
 from vsagen.emit.codegen import render
-from vsagen.families import build_model
+from vsagen.laws import build_model
 from vsagen.families.model import GUARD_STATUSES
 from vsagen.families.samples import arguments, evaluate
 from vsagen.spec.sampling import Sampler

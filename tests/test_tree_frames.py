@@ -17,7 +17,7 @@ from oracles import committed_library, compiled_alone, pinocchio, robots_dir
 from test_bad_input import line_of, mutate, run_bad
 from test_urdf import SPLIT
 from vsagen.emit.codegen import render
-from vsagen.families import build_model
+from vsagen.laws import build_model
 from vsagen.spec.schema import load_spec
 from vsagen.spec.urdf import pose
 from vsagen.spec.urdf_import import import_urdf

@@ -15,7 +15,7 @@ from conftest import ROOT
 from test_bad_input import line_of, mutate, run_bad
 from vsagen.api import render
 from vsagen.cli import main
-from vsagen.families import build_model
+from vsagen.laws import build_model
 from vsagen.spec.perturbation import corner_count, plant_vector, uncertain_plant_spec, uncertainty_samples
 from vsagen.spec.schema import load_spec
 from vsagen.spec.uncertainty import Uncertainty, applicable, merge_uncertainty, parse_uncertainty_option

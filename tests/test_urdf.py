@@ -17,7 +17,7 @@ import yaml
 from oracles import pinocchio, robots_dir
 from vsagen.cli import main
 from vsagen.emit.codegen import render
-from vsagen.families import build_model
+from vsagen.laws import build_model
 from vsagen.spec.schema import load_spec
 from vsagen.spec.urdf import pose, rpy_from_rotation
 from vsagen.spec.urdf_import import import_urdf

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import os
 import signal
+import stat
 import subprocess
 import sys
 import time
@@ -264,3 +265,21 @@ def test_a_casadi_file_is_loaded_and_replaced_only_with_its_recorded_sha256(tmp_
     (out / "manifest.json").write_text(json.dumps(dict(manifest, casadi_export={"loader": "x", "sha256": recorded})))
     assert main(["build", str(PLANAR), "-o", str(out), "--casadi", "--force"]) == 0  # intact files: replaced
     assert _casadi_loader(out, "planar2_rigid").load("dynamics").name() == "dynamics"
+
+
+def test_force_never_replaces_a_fifo_or_device(tmp_path):
+    """The fourth outside re-run of issue 43: `import-urdf -o /dev/null --force` as root replaced the system's
+    /dev/null by a regular file. write_file with force refuses anything that is not a regular file or a link."""
+    from vsagen.emit.writer import write_file
+    from vsagen.errors import UserError
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    with pytest.raises(UserError, match="not a regular file"):
+        write_file("text", fifo, force=True)
+    assert stat.S_ISFIFO(os.lstat(fifo).st_mode)
+    if os.geteuid() == 0:  # a character device, as /dev/null (only root may make one)
+        device = tmp_path / "null"
+        os.mknod(device, 0o666 | stat.S_IFCHR, os.makedev(1, 3))
+        with pytest.raises(UserError, match="not a regular file"):
+            write_file("text", device, force=True)
+        assert stat.S_ISCHR(os.lstat(device).st_mode)

@@ -458,7 +458,7 @@ const panda_elastic_int* panda_elastic_dynamics_load_sparsity_out(panda_elastic_
  * operations: 3607
  * work: PANDA_ELASTIC_CONTROLLER_FEEDFORWARD_PD_SZ_WORK = 28 reals (224 bytes, flat); calls panda_elastic_feedforward_body, panda_elastic_controller_feedforward_pd_step1_body, the values between them in w
  * stack: at most PANDA_ELASTIC_CONTROLLER_FEEDFORWARD_PD_STACK_BOUND = 5592 bytes for the flat call, excluding libm
- * float: relative error 1.2e-07, 6.9 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 1.1e-07, 7.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_CONTROLLER_FEEDFORWARD_PD_SZ_ARG 6
 #define PANDA_ELASTIC_CONTROLLER_FEEDFORWARD_PD_SZ_RES 1
@@ -500,13 +500,13 @@ const char* panda_elastic_controller_motor_pd_name_out(panda_elastic_int i);
 const panda_elastic_int* panda_elastic_controller_motor_pd_sparsity_in(panda_elastic_int i);
 const panda_elastic_int* panda_elastic_controller_motor_pd_sparsity_out(panda_elastic_int i);
 
-/* controller_lqr: u = sat(u_d + K (x_d - x)), x_d, u_d = feedforward(jets), K = dlqr of the ZOH linearization at rest at home, Q = diag(1/x_scale^2), R = diag(1/u_scale^2)
+/* controller_lqr: u = sat(u_d + K (x_d - x)), x_d, u_d = feedforward(jets), K = dlqr of the ZOH linearization at rest at the design configuration, Q = diag(1/x_scale^2), R = diag(1/u_scale^2)
  * inputs: x[28], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7]
  * outputs: tau[7]
  * operations: 4190
  * work: PANDA_ELASTIC_CONTROLLER_LQR_SZ_WORK = 28 reals (224 bytes, flat); calls panda_elastic_feedforward_body, panda_elastic_controller_lqr_step1_body, the values between them in w
  * stack: at most PANDA_ELASTIC_CONTROLLER_LQR_STACK_BOUND = 5592 bytes for the flat call, excluding libm
- * float: relative error 6.6e-06, 5.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 6.0e-06, 5.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_CONTROLLER_LQR_SZ_ARG 6
 #define PANDA_ELASTIC_CONTROLLER_LQR_SZ_RES 1
@@ -530,7 +530,7 @@ const panda_elastic_int* panda_elastic_controller_lqr_sparsity_out(panda_elastic
  * operations: 3714
  * work: PANDA_ELASTIC_CONTROLLER_PASSIVITY_SZ_WORK = 28 reals (224 bytes, flat); calls panda_elastic_feedforward_body, panda_elastic_controller_passivity_step1_body, the values between them in w
  * stack: at most PANDA_ELASTIC_CONTROLLER_PASSIVITY_STACK_BOUND = 5592 bytes for the flat call, excluding libm
- * float: relative error 1.8e-07, 6.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 1.4e-07, 6.9 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_CONTROLLER_PASSIVITY_SZ_ARG 6
 #define PANDA_ELASTIC_CONTROLLER_PASSIVITY_SZ_RES 1

@@ -12,7 +12,7 @@
 #define PANDA_MIXED_OUT_OF_LINE
 #endif
 
-#if !defined(PANDA_MIXED_SELECT) || defined(PANDA_MIXED_WITH_DYNAMICS) || defined(PANDA_MIXED_WITH_PSI) || defined(PANDA_MIXED_WITH_PSI_INV) || defined(PANDA_MIXED_WITH_ALPHA) || defined(PANDA_MIXED_WITH_DECOUPLING) || defined(PANDA_MIXED_WITH_ALPHA_DECOUPLING) || defined(PANDA_MIXED_WITH_LINEARIZING_CONTROL) || defined(PANDA_MIXED_WITH_FEEDFORWARD) || defined(PANDA_MIXED_WITH_CONTROLLER) || defined(PANDA_MIXED_WITH_CONTROLLER_CONTINUOUS) || defined(PANDA_MIXED_WITH_COMPENSATOR) || defined(PANDA_MIXED_WITH_COMPENSATOR_STEP) || defined(PANDA_MIXED_WITH_FORWARD_KINEMATICS) || defined(PANDA_MIXED_WITH_JACOBIAN) || defined(PANDA_MIXED_WITH_OBSERVER_INIT) || defined(PANDA_MIXED_WITH_OBSERVER_STEP) || defined(PANDA_MIXED_WITH_DYNAMICS_LOAD)
+#if !defined(PANDA_MIXED_SELECT) || defined(PANDA_MIXED_WITH_DYNAMICS) || defined(PANDA_MIXED_WITH_PSI) || defined(PANDA_MIXED_WITH_PSI_INV) || defined(PANDA_MIXED_WITH_ALPHA) || defined(PANDA_MIXED_WITH_DECOUPLING) || defined(PANDA_MIXED_WITH_ALPHA_DECOUPLING) || defined(PANDA_MIXED_WITH_LINEARIZING_CONTROL) || defined(PANDA_MIXED_WITH_FEEDFORWARD) || defined(PANDA_MIXED_WITH_CONTROLLER) || defined(PANDA_MIXED_WITH_CONTROLLER_CONTINUOUS) || defined(PANDA_MIXED_WITH_COMPENSATOR) || defined(PANDA_MIXED_WITH_COMPENSATOR_STEP) || defined(PANDA_MIXED_WITH_FORWARD_KINEMATICS) || defined(PANDA_MIXED_WITH_JACOBIAN) || defined(PANDA_MIXED_WITH_OBSERVER_INIT) || defined(PANDA_MIXED_WITH_OBSERVER_STEP) || defined(PANDA_MIXED_WITH_DYNAMICS_LOAD) || defined(PANDA_MIXED_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(PANDA_MIXED_WITH_CONTROLLER_MOTOR_PD)
 static int panda_mixed_all_finite(const panda_mixed_real* v, int n) {
   int i;
   for (i = 0; i < n; ++i) {
@@ -22,7 +22,7 @@ static int panda_mixed_all_finite(const panda_mixed_real* v, int n) {
 }
 #endif
 
-#if !defined(PANDA_MIXED_SELECT) || defined(PANDA_MIXED_WITH_DYNAMICS) || defined(PANDA_MIXED_WITH_PSI) || defined(PANDA_MIXED_WITH_PSI_INV) || defined(PANDA_MIXED_WITH_ALPHA) || defined(PANDA_MIXED_WITH_DECOUPLING) || defined(PANDA_MIXED_WITH_ALPHA_DECOUPLING) || defined(PANDA_MIXED_WITH_LINEARIZING_CONTROL) || defined(PANDA_MIXED_WITH_FEEDFORWARD) || defined(PANDA_MIXED_WITH_CONTROLLER) || defined(PANDA_MIXED_WITH_CONTROLLER_CONTINUOUS) || defined(PANDA_MIXED_WITH_COMPENSATOR) || defined(PANDA_MIXED_WITH_COMPENSATOR_STEP) || defined(PANDA_MIXED_WITH_FORWARD_KINEMATICS) || defined(PANDA_MIXED_WITH_JACOBIAN) || defined(PANDA_MIXED_WITH_OBSERVER_INIT) || defined(PANDA_MIXED_WITH_OBSERVER_STEP) || defined(PANDA_MIXED_WITH_DYNAMICS_LOAD)
+#if !defined(PANDA_MIXED_SELECT) || defined(PANDA_MIXED_WITH_DYNAMICS) || defined(PANDA_MIXED_WITH_PSI) || defined(PANDA_MIXED_WITH_PSI_INV) || defined(PANDA_MIXED_WITH_ALPHA) || defined(PANDA_MIXED_WITH_DECOUPLING) || defined(PANDA_MIXED_WITH_ALPHA_DECOUPLING) || defined(PANDA_MIXED_WITH_LINEARIZING_CONTROL) || defined(PANDA_MIXED_WITH_FEEDFORWARD) || defined(PANDA_MIXED_WITH_CONTROLLER) || defined(PANDA_MIXED_WITH_CONTROLLER_CONTINUOUS) || defined(PANDA_MIXED_WITH_COMPENSATOR) || defined(PANDA_MIXED_WITH_COMPENSATOR_STEP) || defined(PANDA_MIXED_WITH_FORWARD_KINEMATICS) || defined(PANDA_MIXED_WITH_JACOBIAN) || defined(PANDA_MIXED_WITH_OBSERVER_INIT) || defined(PANDA_MIXED_WITH_OBSERVER_STEP) || defined(PANDA_MIXED_WITH_DYNAMICS_LOAD) || defined(PANDA_MIXED_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(PANDA_MIXED_WITH_CONTROLLER_MOTOR_PD)
 /* read in place of an input the caller passes as NULL (CasADi: all zeros) */
 static const panda_mixed_real panda_mixed_zeros[28] = {0};
 #endif
@@ -19655,19 +19655,8 @@ const panda_mixed_int* panda_mixed_linearizing_control_sparsity_out(panda_mixed_
 #endif /* panda_mixed_linearizing_control */
 
 /* ---- feedforward: S = M ddq_d + N and its rates; rigid joints: tau_r_d = S; others: theta_d = q_d + S / kappa_d, tau_d = B ddtheta_d + S + Dm dtheta_d */
-#if !defined(PANDA_MIXED_SELECT) || defined(PANDA_MIXED_WITH_FEEDFORWARD)
-static const panda_mixed_int panda_mixed_feedforward_sp_in0[3] = {7, 1, 1};
-static const panda_mixed_int panda_mixed_feedforward_sp_in1[3] = {7, 1, 1};
-static const panda_mixed_int panda_mixed_feedforward_sp_in2[3] = {7, 1, 1};
-static const panda_mixed_int panda_mixed_feedforward_sp_in3[3] = {7, 1, 1};
-static const panda_mixed_int panda_mixed_feedforward_sp_in4[3] = {7, 1, 1};
-static const panda_mixed_int panda_mixed_feedforward_sp_out0[3] = {4, 1, 1};
-static const panda_mixed_int panda_mixed_feedforward_sp_out1[3] = {4, 1, 1};
-static const panda_mixed_int panda_mixed_feedforward_sp_out2[3] = {4, 1, 1};
-static const panda_mixed_int panda_mixed_feedforward_sp_out3[3] = {3, 1, 1};
-static const panda_mixed_int panda_mixed_feedforward_sp_out4[3] = {3, 1, 1};
-static const panda_mixed_int panda_mixed_feedforward_sp_out5[3] = {3, 1, 1};
-
+#if !defined(PANDA_MIXED_SELECT) || defined(PANDA_MIXED_WITH_FEEDFORWARD) || defined(PANDA_MIXED_WITH_CONTROLLER_FEEDFORWARD_PD)
+/* also called by controller_feedforward_pd */
 static PANDA_MIXED_OUT_OF_LINE void panda_mixed_feedforward_body(const panda_mixed_real* x0, const panda_mixed_real* x1, const panda_mixed_real* x2, const panda_mixed_real* x3, const panda_mixed_real* x4, panda_mixed_real* r0, panda_mixed_real* r1, panda_mixed_real* r2, panda_mixed_real* r3, panda_mixed_real* r4, panda_mixed_real* r5) {
   panda_mixed_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
   panda_mixed_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
@@ -23120,6 +23109,20 @@ static PANDA_MIXED_OUT_OF_LINE void panda_mixed_feedforward_body(const panda_mix
     r5[2] = w2;
   }
 }
+#endif
+
+#if !defined(PANDA_MIXED_SELECT) || defined(PANDA_MIXED_WITH_FEEDFORWARD)
+static const panda_mixed_int panda_mixed_feedforward_sp_in0[3] = {7, 1, 1};
+static const panda_mixed_int panda_mixed_feedforward_sp_in1[3] = {7, 1, 1};
+static const panda_mixed_int panda_mixed_feedforward_sp_in2[3] = {7, 1, 1};
+static const panda_mixed_int panda_mixed_feedforward_sp_in3[3] = {7, 1, 1};
+static const panda_mixed_int panda_mixed_feedforward_sp_in4[3] = {7, 1, 1};
+static const panda_mixed_int panda_mixed_feedforward_sp_out0[3] = {4, 1, 1};
+static const panda_mixed_int panda_mixed_feedforward_sp_out1[3] = {4, 1, 1};
+static const panda_mixed_int panda_mixed_feedforward_sp_out2[3] = {4, 1, 1};
+static const panda_mixed_int panda_mixed_feedforward_sp_out3[3] = {3, 1, 1};
+static const panda_mixed_int panda_mixed_feedforward_sp_out4[3] = {3, 1, 1};
+static const panda_mixed_int panda_mixed_feedforward_sp_out5[3] = {3, 1, 1};
 
 int panda_mixed_feedforward(const panda_mixed_real** arg, panda_mixed_real** res, panda_mixed_int* iw, panda_mixed_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
@@ -29932,3 +29935,495 @@ const panda_mixed_int* panda_mixed_dynamics_load_sparsity_out(panda_mixed_int i)
   }
 }
 #endif /* panda_mixed_dynamics_load */
+
+/* ---- controller_feedforward_pd: u = sat(u_d + K_P (x_d - x) + K_D (dx_d - dx)) per motor channel (theta; k, s), x_d, dx_d, u_d = feedforward(jets) */
+#if !defined(PANDA_MIXED_SELECT) || defined(PANDA_MIXED_WITH_CONTROLLER_FEEDFORWARD_PD)
+static const panda_mixed_int panda_mixed_controller_feedforward_pd_sp_in0[3] = {28, 1, 1};
+static const panda_mixed_int panda_mixed_controller_feedforward_pd_sp_in1[3] = {7, 1, 1};
+static const panda_mixed_int panda_mixed_controller_feedforward_pd_sp_in2[3] = {7, 1, 1};
+static const panda_mixed_int panda_mixed_controller_feedforward_pd_sp_in3[3] = {7, 1, 1};
+static const panda_mixed_int panda_mixed_controller_feedforward_pd_sp_in4[3] = {7, 1, 1};
+static const panda_mixed_int panda_mixed_controller_feedforward_pd_sp_in5[3] = {7, 1, 1};
+static const panda_mixed_int panda_mixed_controller_feedforward_pd_sp_out0[3] = {7, 1, 1};
+
+/* controller_feedforward_pd is composed of calls: panda_mixed_feedforward_body, panda_mixed_controller_feedforward_pd_step1_body */
+
+static PANDA_MIXED_OUT_OF_LINE void panda_mixed_controller_feedforward_pd_step1_body(const panda_mixed_real* x0, const panda_mixed_real* x1, const panda_mixed_real* x2, const panda_mixed_real* x3, const panda_mixed_real* x4, const panda_mixed_real* x5, const panda_mixed_real* x6, const panda_mixed_real* x7, const panda_mixed_real* x8, panda_mixed_real* r0) {
+  panda_mixed_real w0, w1, w2, w3, w4, w5, w6, w7;
+  w0 = x4[0] - x0[18];
+  w0 = 97.24349658702886 * w0;
+  w1 = x3[0] - x0[14];
+  w1 = 6000.0 * w1;
+  w0 = w1 + w0;
+  w0 = x5[0] + w0;
+  w1 = x4[1] - x0[19];
+  w1 = 177.51845299584974 * w1;
+  w2 = x3[1] - x0[15];
+  w2 = 6000.0 * w2;
+  w1 = w2 + w1;
+  w1 = x5[1] + w1;
+  w2 = x4[2] - x0[20];
+  w2 = 126.57750112242782 * w2;
+  w3 = x3[2] - x0[16];
+  w3 = 5000.0 * w3;
+  w2 = w3 + w2;
+  w2 = x5[2] + w2;
+  w3 = x4[3] - x0[21];
+  w3 = 105.0052265264755 * w3;
+  w4 = x3[3] - x0[17];
+  w4 = 5000.0 * w4;
+  w3 = w4 + w3;
+  w3 = x5[3] + w3;
+  w4 = x2[4] - x0[11];
+  w4 = 5.801768843240108 * w4;
+  w5 = x1[4] - x0[4];
+  w5 = 227.83492969686594 * w5;
+  w5 = x6[0] + w5;
+  w4 = w5 + w4;
+  w4 = w4 - x0[22];
+  w4 = 98696.04401089356 * w4;
+  w5 = x7[0] - x0[25];
+  w5 = 628.3185307179585 * w5;
+  w4 = w4 + w5;
+  w4 = x8[0] + w4;
+  w5 = x2[5] - x0[12];
+  w5 = 5.299517515622159 * w5;
+  w6 = x1[5] - x0[5];
+  w6 = 208.1115661831126 * w6;
+  w6 = x6[1] + w6;
+  w5 = w6 + w5;
+  w5 = w5 - x0[23];
+  w5 = 98696.04401089356 * w5;
+  w6 = x7[1] - x0[26];
+  w6 = 628.3185307179585 * w6;
+  w5 = w5 + w6;
+  w5 = x8[1] + w5;
+  w6 = x2[6] - x0[13];
+  w6 = 1.024385844065756 * w6;
+  w7 = x1[6] - x0[6];
+  w7 = 40.22753802697948 * w7;
+  w7 = x6[2] + w7;
+  w6 = w7 + w6;
+  w6 = w6 - x0[24];
+  w6 = 98696.04401089356 * w6;
+  w7 = x7[2] - x0[27];
+  w7 = 628.3185307179585 * w7;
+  w6 = w6 + w7;
+  w6 = x8[2] + w6;
+  if (r0) {
+    r0[0] = w0;
+    r0[1] = w1;
+    r0[2] = w2;
+    r0[3] = w3;
+    r0[4] = w4;
+    r0[5] = w5;
+    r0[6] = w6;
+  }
+}
+
+static PANDA_MIXED_OUT_OF_LINE void panda_mixed_controller_feedforward_pd_body(const panda_mixed_real* x0, const panda_mixed_real* x1, const panda_mixed_real* x2, const panda_mixed_real* x3, const panda_mixed_real* x4, const panda_mixed_real* x5, panda_mixed_real* r0, panda_mixed_real* w) {
+  panda_mixed_feedforward_body(x1, x2, x3, x4, x5, w, w + 4, w + 8, w + 12, w + 15, w + 18);
+  panda_mixed_controller_feedforward_pd_step1_body(x0, x1, x2, w, w + 4, w + 8, w + 12, w + 15, w + 18, r0);
+}
+
+int panda_mixed_controller_feedforward_pd(const panda_mixed_real** arg, panda_mixed_real** res, panda_mixed_int* iw, panda_mixed_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  if (!w) return 1; /* the 21 reals of w that _work reports hold the values between the calls */
+  panda_mixed_controller_feedforward_pd_body(arg[0] ? arg[0] : panda_mixed_zeros, arg[1] ? arg[1] : panda_mixed_zeros, arg[2] ? arg[2] : panda_mixed_zeros, arg[3] ? arg[3] : panda_mixed_zeros, arg[4] ? arg[4] : panda_mixed_zeros, arg[5] ? arg[5] : panda_mixed_zeros, res[0], w);
+  return 0;
+}
+
+int panda_mixed_controller_feedforward_pd_flat(const panda_mixed_real x[28], const panda_mixed_real q_d[7], const panda_mixed_real dq_d[7], const panda_mixed_real ddq_d[7], const panda_mixed_real q3_d[7], const panda_mixed_real q4_d[7], panda_mixed_real u[7], panda_mixed_real work[PANDA_MIXED_CONTROLLER_FEEDFORWARD_PD_SZ_WORK]) {
+  const panda_mixed_real* arg[6];
+  panda_mixed_real* res[1];
+  int i;
+  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !u) return PANDA_MIXED_ERR_NULL_ARGUMENT;
+  if (!panda_mixed_all_finite(x, 28)) return PANDA_MIXED_ERR_NONFINITE_INPUT;
+  if (!panda_mixed_all_finite(q_d, 7)) return PANDA_MIXED_ERR_NONFINITE_INPUT;
+  if (!panda_mixed_all_finite(dq_d, 7)) return PANDA_MIXED_ERR_NONFINITE_INPUT;
+  if (!panda_mixed_all_finite(ddq_d, 7)) return PANDA_MIXED_ERR_NONFINITE_INPUT;
+  if (!panda_mixed_all_finite(q3_d, 7)) return PANDA_MIXED_ERR_NONFINITE_INPUT;
+  if (!panda_mixed_all_finite(q4_d, 7)) return PANDA_MIXED_ERR_NONFINITE_INPUT;
+  arg[0] = x;
+  arg[1] = q_d;
+  arg[2] = dq_d;
+  arg[3] = ddq_d;
+  arg[4] = q3_d;
+  arg[5] = q4_d;
+  res[0] = work + 0;
+  panda_mixed_controller_feedforward_pd(arg, res, 0, work + 7, 0);
+  if (!panda_mixed_all_finite(work + 0, 7)) return PANDA_MIXED_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 7; ++i) u[i] = work[0 + i];
+  return PANDA_MIXED_OK;
+}
+
+int panda_mixed_controller_feedforward_pd_work(panda_mixed_int* sz_arg, panda_mixed_int* sz_res, panda_mixed_int* sz_iw, panda_mixed_int* sz_w) {
+  if (sz_arg) *sz_arg = 6;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 21;
+  return 0;
+}
+
+panda_mixed_int panda_mixed_controller_feedforward_pd_n_in(void) { return 6; }
+
+panda_mixed_int panda_mixed_controller_feedforward_pd_n_out(void) { return 1; }
+
+const char* panda_mixed_controller_feedforward_pd_name_in(panda_mixed_int i) {
+  switch (i) {
+    case 0: return "x";
+    case 1: return "q_d";
+    case 2: return "dq_d";
+    case 3: return "ddq_d";
+    case 4: return "q3_d";
+    case 5: return "q4_d";
+    default: return 0;
+  }
+}
+
+const char* panda_mixed_controller_feedforward_pd_name_out(panda_mixed_int i) {
+  switch (i) {
+    case 0: return "u";
+    default: return 0;
+  }
+}
+
+const panda_mixed_int* panda_mixed_controller_feedforward_pd_sparsity_in(panda_mixed_int i) {
+  switch (i) {
+    case 0: return panda_mixed_controller_feedforward_pd_sp_in0;
+    case 1: return panda_mixed_controller_feedforward_pd_sp_in1;
+    case 2: return panda_mixed_controller_feedforward_pd_sp_in2;
+    case 3: return panda_mixed_controller_feedforward_pd_sp_in3;
+    case 4: return panda_mixed_controller_feedforward_pd_sp_in4;
+    case 5: return panda_mixed_controller_feedforward_pd_sp_in5;
+    default: return 0;
+  }
+}
+
+const panda_mixed_int* panda_mixed_controller_feedforward_pd_sparsity_out(panda_mixed_int i) {
+  switch (i) {
+    case 0: return panda_mixed_controller_feedforward_pd_sp_out0;
+    default: return 0;
+  }
+}
+#endif /* panda_mixed_controller_feedforward_pd */
+
+/* ---- controller_motor_pd: u = sat(u_bar + K_P (x_bar - x) - K_D dx) per motor channel, x_bar, u_bar the feedforward at rest at the set point (theta_bar = q_d + K^-1 g(q_d), tau_bar = g(q_d)) */
+#if !defined(PANDA_MIXED_SELECT) || defined(PANDA_MIXED_WITH_CONTROLLER_MOTOR_PD)
+static const panda_mixed_int panda_mixed_controller_motor_pd_sp_in0[3] = {28, 1, 1};
+static const panda_mixed_int panda_mixed_controller_motor_pd_sp_in1[3] = {7, 1, 1};
+static const panda_mixed_int panda_mixed_controller_motor_pd_sp_out0[3] = {7, 1, 1};
+
+/* controller_motor_pd is composed of calls: panda_mixed_controller_motor_pd_step0_body, panda_mixed_controller_motor_pd_step1_body, panda_mixed_controller_motor_pd_step2_body */
+
+static PANDA_MIXED_OUT_OF_LINE void panda_mixed_controller_motor_pd_step0_body(panda_mixed_real* r0, panda_mixed_real* r1, panda_mixed_real* r2, panda_mixed_real* r3) {
+  r0[0] = 0.0;
+  r0[1] = 0.0;
+  r0[2] = 0.0;
+  r0[3] = 0.0;
+  r0[4] = 0.0;
+  r0[5] = 0.0;
+  r0[6] = 0.0;
+  r1[0] = 0.0;
+  r1[1] = 0.0;
+  r1[2] = 0.0;
+  r1[3] = 0.0;
+  r1[4] = 0.0;
+  r1[5] = 0.0;
+  r1[6] = 0.0;
+  r2[0] = 0.0;
+  r2[1] = 0.0;
+  r2[2] = 0.0;
+  r2[3] = 0.0;
+  r2[4] = 0.0;
+  r2[5] = 0.0;
+  r2[6] = 0.0;
+  r3[0] = 0.0;
+  r3[1] = 0.0;
+  r3[2] = 0.0;
+  r3[3] = 0.0;
+  r3[4] = 0.0;
+  r3[5] = 0.0;
+  r3[6] = 0.0;
+}
+
+static PANDA_MIXED_OUT_OF_LINE void panda_mixed_controller_motor_pd_step1_body(const panda_mixed_real* x0, panda_mixed_real* r0, panda_mixed_real* r1, panda_mixed_real* r2, panda_mixed_real* r3, panda_mixed_real* r4, panda_mixed_real* r5) {
+  panda_mixed_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_mixed_real w16, w17, w18, w19, w20;
+  r0[0] = x0[0];
+  w0 = cos(x0[6]);
+  w1 = 0.002034439958661796 * w0;
+  w2 = sin(x0[6]);
+  w3 = 0.002573605371338201 * w2;
+  w1 = w3 + w1;
+  w1 = (-0.017527158935000002) + w1;
+  w1 = 0.05034347249 - w1;
+  w3 = cos(x0[4]);
+  w4 = w3 * w1;
+  w5 = 0.002034439958661796 * w2;
+  w6 = 0.002573605371338201 * w0;
+  w5 = w6 - w5;
+  w5 = 0.10024161669500001 + w5;
+  w5 = w5 + 0.13160593599999998;
+  w6 = cos(x0[5]);
+  w7 = w6 * w5;
+  w8 = sin(x0[5]);
+  w9 = (-0.173804705569) * w8;
+  w7 = w7 - w9;
+  w7 = (-0.014653732538) + w7;
+  w9 = sin(x0[4]);
+  w10 = w9 * w7;
+  w4 = w10 + w4;
+  w4 = 0.09850206933 - w4;
+  w4 = 0.126729164208 - w4;
+  w10 = sin(x0[2]);
+  w11 = w10 * w4;
+  w12 = w9 * w1;
+  w13 = w3 * w7;
+  w12 = w13 - w12;
+  w12 = (-0.19076837715) + w12;
+  w12 = w12 + (-0.36201189750000007);
+  w13 = cos(x0[3]);
+  w14 = w13 * w12;
+  w15 = w8 * w5;
+  w16 = (-0.173804705569) * w6;
+  w15 = w15 + w16;
+  w15 = (-0.047121686402) + w15;
+  w15 = 0.374644408005 + w15;
+  w15 = w15 + 1.6850008320000003;
+  w16 = sin(x0[3]);
+  w17 = w16 * w15;
+  w14 = w14 - w17;
+  w14 = 0.088844724872 + w14;
+  w14 = w14 + 0.6580132350000001;
+  w17 = cos(x0[2]);
+  w18 = w17 * w14;
+  w11 = w18 - w11;
+  w11 = (-0.002031994566) + w11;
+  w18 = cos(x0[1]);
+  w18 = 9.81 * w18;
+  w11 = w11 * w18;
+  w19 = w16 * w12;
+  w20 = w13 * w15;
+  w19 = w19 + w20;
+  w19 = (-0.214708623208) + w19;
+  w19 = (-0.018579714719999998) - w19;
+  w19 = w19 + (-3.5406289520000005);
+  w20 = sin(x0[1]);
+  w20 = 9.81 * w20;
+  w19 = w19 * w20;
+  w11 = w19 - w11;
+  w19 = w11 / 6000.0;
+  w19 = x0[1] + w19;
+  r0[1] = w19;
+  w17 = w17 * w20;
+  w4 = w4 * w17;
+  w10 = w10 * w20;
+  w14 = w14 * w10;
+  w4 = w14 + w4;
+  w14 = w4 / 5000.0;
+  w14 = x0[2] + w14;
+  r0[2] = w14;
+  w14 = w13 * w18;
+  w19 = w16 * w17;
+  w14 = w19 + w14;
+  w12 = w12 * w14;
+  w13 = w13 * w17;
+  w16 = w16 * w18;
+  w13 = w16 - w13;
+  w15 = w15 * w13;
+  w12 = w12 - w15;
+  w15 = w12 / 5000.0;
+  w15 = x0[3] + w15;
+  r0[3] = w15;
+  r1[0] = 0.0;
+  r1[1] = 0.0;
+  r1[2] = 0.0;
+  r1[3] = 0.0;
+  r2[0] = 0.0;
+  r2[1] = w11;
+  r2[2] = w4;
+  r2[3] = w12;
+  w4 = w3 * w13;
+  w11 = w9 * w10;
+  w4 = w4 + w11;
+  w1 = w1 * w4;
+  w9 = w9 * w13;
+  w3 = w3 * w10;
+  w3 = w3 - w9;
+  w7 = w7 * w3;
+  w1 = w7 - w1;
+  r3[0] = w1;
+  w1 = w8 * w14;
+  w7 = w6 * w4;
+  w1 = w7 + w1;
+  w7 = (-0.173804705569) * w1;
+  w4 = w8 * w4;
+  w6 = w6 * w14;
+  w4 = w6 - w4;
+  w4 = w5 * w4;
+  w4 = w4 - w7;
+  r3[1] = w4;
+  w4 = w0 * w1;
+  w5 = w2 * w3;
+  w4 = w4 - w5;
+  w4 = 0.002034439958661796 * w4;
+  w1 = w2 * w1;
+  w0 = w0 * w3;
+  w0 = w1 + w0;
+  w0 = 0.002573605371338201 * w0;
+  w0 = w0 + w4;
+  w0 = -w0;
+  r3[2] = w0;
+  r4[0] = 0.0;
+  r4[1] = 0.0;
+  r4[2] = 0.0;
+  r5[0] = 0.0;
+  r5[1] = 0.0;
+  r5[2] = 0.0;
+}
+
+static PANDA_MIXED_OUT_OF_LINE void panda_mixed_controller_motor_pd_step2_body(const panda_mixed_real* x0, const panda_mixed_real* x1, const panda_mixed_real* x2, const panda_mixed_real* x3, const panda_mixed_real* x4, const panda_mixed_real* x5, const panda_mixed_real* x6, const panda_mixed_real* x7, const panda_mixed_real* x8, panda_mixed_real* r0) {
+  panda_mixed_real w0, w1, w2, w3, w4, w5, w6, w7;
+  w0 = x4[0] - x0[18];
+  w0 = 97.24349658702886 * w0;
+  w1 = x3[0] - x0[14];
+  w1 = 6000.0 * w1;
+  w0 = w1 + w0;
+  w0 = x5[0] + w0;
+  w1 = x4[1] - x0[19];
+  w1 = 177.51845299584974 * w1;
+  w2 = x3[1] - x0[15];
+  w2 = 6000.0 * w2;
+  w1 = w2 + w1;
+  w1 = x5[1] + w1;
+  w2 = x4[2] - x0[20];
+  w2 = 126.57750112242782 * w2;
+  w3 = x3[2] - x0[16];
+  w3 = 5000.0 * w3;
+  w2 = w3 + w2;
+  w2 = x5[2] + w2;
+  w3 = x4[3] - x0[21];
+  w3 = 105.0052265264755 * w3;
+  w4 = x3[3] - x0[17];
+  w4 = 5000.0 * w4;
+  w3 = w4 + w3;
+  w3 = x5[3] + w3;
+  w4 = x2[4] - x0[11];
+  w4 = 5.801768843240108 * w4;
+  w5 = x1[4] - x0[4];
+  w5 = 227.83492969686594 * w5;
+  w5 = x6[0] + w5;
+  w4 = w5 + w4;
+  w4 = w4 - x0[22];
+  w4 = 98696.04401089356 * w4;
+  w5 = x7[0] - x0[25];
+  w5 = 628.3185307179585 * w5;
+  w4 = w4 + w5;
+  w4 = x8[0] + w4;
+  w5 = x2[5] - x0[12];
+  w5 = 5.299517515622159 * w5;
+  w6 = x1[5] - x0[5];
+  w6 = 208.1115661831126 * w6;
+  w6 = x6[1] + w6;
+  w5 = w6 + w5;
+  w5 = w5 - x0[23];
+  w5 = 98696.04401089356 * w5;
+  w6 = x7[1] - x0[26];
+  w6 = 628.3185307179585 * w6;
+  w5 = w5 + w6;
+  w5 = x8[1] + w5;
+  w6 = x2[6] - x0[13];
+  w6 = 1.024385844065756 * w6;
+  w7 = x1[6] - x0[6];
+  w7 = 40.22753802697948 * w7;
+  w7 = x6[2] + w7;
+  w6 = w7 + w6;
+  w6 = w6 - x0[24];
+  w6 = 98696.04401089356 * w6;
+  w7 = x7[2] - x0[27];
+  w7 = 628.3185307179585 * w7;
+  w6 = w6 + w7;
+  w6 = x8[2] + w6;
+  if (r0) {
+    r0[0] = w0;
+    r0[1] = w1;
+    r0[2] = w2;
+    r0[3] = w3;
+    r0[4] = w4;
+    r0[5] = w5;
+    r0[6] = w6;
+  }
+}
+
+static PANDA_MIXED_OUT_OF_LINE void panda_mixed_controller_motor_pd_body(const panda_mixed_real* x0, const panda_mixed_real* x1, panda_mixed_real* r0, panda_mixed_real* w) {
+  panda_mixed_controller_motor_pd_step0_body(w, w + 7, w + 14, w + 21);
+  panda_mixed_controller_motor_pd_step1_body(x1, w + 28, w + 32, w + 36, w + 40, w + 43, w + 46);
+  panda_mixed_controller_motor_pd_step2_body(x0, x1, w, w + 28, w + 32, w + 36, w + 40, w + 43, w + 46, r0);
+}
+
+int panda_mixed_controller_motor_pd(const panda_mixed_real** arg, panda_mixed_real** res, panda_mixed_int* iw, panda_mixed_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  if (!w) return 1; /* the 49 reals of w that _work reports hold the values between the calls */
+  panda_mixed_controller_motor_pd_body(arg[0] ? arg[0] : panda_mixed_zeros, arg[1] ? arg[1] : panda_mixed_zeros, res[0], w);
+  return 0;
+}
+
+int panda_mixed_controller_motor_pd_flat(const panda_mixed_real x[28], const panda_mixed_real q_d[7], panda_mixed_real u[7], panda_mixed_real work[PANDA_MIXED_CONTROLLER_MOTOR_PD_SZ_WORK]) {
+  const panda_mixed_real* arg[2];
+  panda_mixed_real* res[1];
+  int i;
+  if (!work || !x || !q_d || !u) return PANDA_MIXED_ERR_NULL_ARGUMENT;
+  if (!panda_mixed_all_finite(x, 28)) return PANDA_MIXED_ERR_NONFINITE_INPUT;
+  if (!panda_mixed_all_finite(q_d, 7)) return PANDA_MIXED_ERR_NONFINITE_INPUT;
+  arg[0] = x;
+  arg[1] = q_d;
+  res[0] = work + 0;
+  panda_mixed_controller_motor_pd(arg, res, 0, work + 7, 0);
+  if (!panda_mixed_all_finite(work + 0, 7)) return PANDA_MIXED_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 7; ++i) u[i] = work[0 + i];
+  return PANDA_MIXED_OK;
+}
+
+int panda_mixed_controller_motor_pd_work(panda_mixed_int* sz_arg, panda_mixed_int* sz_res, panda_mixed_int* sz_iw, panda_mixed_int* sz_w) {
+  if (sz_arg) *sz_arg = 2;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 49;
+  return 0;
+}
+
+panda_mixed_int panda_mixed_controller_motor_pd_n_in(void) { return 2; }
+
+panda_mixed_int panda_mixed_controller_motor_pd_n_out(void) { return 1; }
+
+const char* panda_mixed_controller_motor_pd_name_in(panda_mixed_int i) {
+  switch (i) {
+    case 0: return "x";
+    case 1: return "q_d";
+    default: return 0;
+  }
+}
+
+const char* panda_mixed_controller_motor_pd_name_out(panda_mixed_int i) {
+  switch (i) {
+    case 0: return "u";
+    default: return 0;
+  }
+}
+
+const panda_mixed_int* panda_mixed_controller_motor_pd_sparsity_in(panda_mixed_int i) {
+  switch (i) {
+    case 0: return panda_mixed_controller_motor_pd_sp_in0;
+    case 1: return panda_mixed_controller_motor_pd_sp_in1;
+    default: return 0;
+  }
+}
+
+const panda_mixed_int* panda_mixed_controller_motor_pd_sparsity_out(panda_mixed_int i) {
+  switch (i) {
+    case 0: return panda_mixed_controller_motor_pd_sp_out0;
+    default: return 0;
+  }
+}
+#endif /* panda_mixed_controller_motor_pd */

@@ -509,6 +509,54 @@ const char* panda_mixed_dynamics_load_name_out(panda_mixed_int i);
 const panda_mixed_int* panda_mixed_dynamics_load_sparsity_in(panda_mixed_int i);
 const panda_mixed_int* panda_mixed_dynamics_load_sparsity_out(panda_mixed_int i);
 
+/* controller_feedforward_pd: u = sat(u_d + K_P (x_d - x) + K_D (dx_d - dx)) per motor channel (theta; k, s), x_d, dx_d, u_d = feedforward(jets)
+ * inputs: x[28], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7]
+ * outputs: u[7]
+ * operations: 3606
+ * work: PANDA_MIXED_CONTROLLER_FEEDFORWARD_PD_SZ_WORK = 28 reals (224 bytes, flat); calls panda_mixed_feedforward_body, panda_mixed_controller_feedforward_pd_step1_body, the values between them in w
+ * stack: at most PANDA_MIXED_CONTROLLER_FEEDFORWARD_PD_STACK_BOUND = 5352 bytes for the flat call, excluding libm
+ * float: relative error 1.9e-07, 6.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ */
+#define PANDA_MIXED_CONTROLLER_FEEDFORWARD_PD_SZ_ARG 6
+#define PANDA_MIXED_CONTROLLER_FEEDFORWARD_PD_SZ_RES 1
+#define PANDA_MIXED_CONTROLLER_FEEDFORWARD_PD_SZ_IW 0
+#define PANDA_MIXED_CONTROLLER_FEEDFORWARD_PD_SZ_W 21
+#define PANDA_MIXED_CONTROLLER_FEEDFORWARD_PD_SZ_WORK 28
+#define PANDA_MIXED_CONTROLLER_FEEDFORWARD_PD_STACK_BOUND 5352
+int panda_mixed_controller_feedforward_pd(const panda_mixed_real** arg, panda_mixed_real** res, panda_mixed_int* iw, panda_mixed_real* w, int mem);
+int panda_mixed_controller_feedforward_pd_flat(const panda_mixed_real x[28], const panda_mixed_real q_d[7], const panda_mixed_real dq_d[7], const panda_mixed_real ddq_d[7], const panda_mixed_real q3_d[7], const panda_mixed_real q4_d[7], panda_mixed_real u[7], panda_mixed_real work[PANDA_MIXED_CONTROLLER_FEEDFORWARD_PD_SZ_WORK]);
+int panda_mixed_controller_feedforward_pd_work(panda_mixed_int* sz_arg, panda_mixed_int* sz_res, panda_mixed_int* sz_iw, panda_mixed_int* sz_w);
+panda_mixed_int panda_mixed_controller_feedforward_pd_n_in(void);
+panda_mixed_int panda_mixed_controller_feedforward_pd_n_out(void);
+const char* panda_mixed_controller_feedforward_pd_name_in(panda_mixed_int i);
+const char* panda_mixed_controller_feedforward_pd_name_out(panda_mixed_int i);
+const panda_mixed_int* panda_mixed_controller_feedforward_pd_sparsity_in(panda_mixed_int i);
+const panda_mixed_int* panda_mixed_controller_feedforward_pd_sparsity_out(panda_mixed_int i);
+
+/* controller_motor_pd: u = sat(u_bar + K_P (x_bar - x) - K_D dx) per motor channel, x_bar, u_bar the feedforward at rest at the set point (theta_bar = q_d + K^-1 g(q_d), tau_bar = g(q_d))
+ * inputs: x[28], q_d[7]
+ * outputs: u[7]
+ * operations: 225
+ * work: PANDA_MIXED_CONTROLLER_MOTOR_PD_SZ_WORK = 56 reals (448 bytes, flat); calls panda_mixed_controller_motor_pd_step0_body, panda_mixed_controller_motor_pd_step1_body, panda_mixed_controller_motor_pd_step2_body, the values between them in w
+ * stack: at most PANDA_MIXED_CONTROLLER_MOTOR_PD_STACK_BOUND = 1712 bytes for the flat call, excluding libm
+ * float: relative error 9.2e-08, 7.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ */
+#define PANDA_MIXED_CONTROLLER_MOTOR_PD_SZ_ARG 2
+#define PANDA_MIXED_CONTROLLER_MOTOR_PD_SZ_RES 1
+#define PANDA_MIXED_CONTROLLER_MOTOR_PD_SZ_IW 0
+#define PANDA_MIXED_CONTROLLER_MOTOR_PD_SZ_W 49
+#define PANDA_MIXED_CONTROLLER_MOTOR_PD_SZ_WORK 56
+#define PANDA_MIXED_CONTROLLER_MOTOR_PD_STACK_BOUND 1712
+int panda_mixed_controller_motor_pd(const panda_mixed_real** arg, panda_mixed_real** res, panda_mixed_int* iw, panda_mixed_real* w, int mem);
+int panda_mixed_controller_motor_pd_flat(const panda_mixed_real x[28], const panda_mixed_real q_d[7], panda_mixed_real u[7], panda_mixed_real work[PANDA_MIXED_CONTROLLER_MOTOR_PD_SZ_WORK]);
+int panda_mixed_controller_motor_pd_work(panda_mixed_int* sz_arg, panda_mixed_int* sz_res, panda_mixed_int* sz_iw, panda_mixed_int* sz_w);
+panda_mixed_int panda_mixed_controller_motor_pd_n_in(void);
+panda_mixed_int panda_mixed_controller_motor_pd_n_out(void);
+const char* panda_mixed_controller_motor_pd_name_in(panda_mixed_int i);
+const char* panda_mixed_controller_motor_pd_name_out(panda_mixed_int i);
+const panda_mixed_int* panda_mixed_controller_motor_pd_sparsity_in(panda_mixed_int i);
+const panda_mixed_int* panda_mixed_controller_motor_pd_sparsity_out(panda_mixed_int i);
+
 #ifdef __cplusplus
 }
 #endif

@@ -560,10 +560,10 @@ const char* panda_vsa_controller_motor_pd_name_out(panda_vsa_int i);
 const panda_vsa_int* panda_vsa_controller_motor_pd_sparsity_in(panda_vsa_int i);
 const panda_vsa_int* panda_vsa_controller_motor_pd_sparsity_out(panda_vsa_int i);
 
-/* controller_lqr: u = sat(u_d + K (x_d - x)), x_d, u_d = feedforward(jets), K = dlqr of the ZOH linearization at rest at home, Q = diag(1/x_scale^2), R = diag(1/u_scale^2)
+/* controller_lqr: u = sat(u_d + K (x_d - x)), x_d, u_d = feedforward(jets), K = dlqr of the ZOH linearization at rest at the design configuration, Q = diag(1/x_scale^2), R = diag(1/u_scale^2)
  * inputs: x[42], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7], k_d[7], dk_d[7], ddk_d[7]
  * outputs: u[14]
- * operations: 5081
+ * operations: 5082
  * work: PANDA_VSA_CONTROLLER_LQR_SZ_WORK = 42 reals (336 bytes, flat); calls panda_vsa_feedforward_body, panda_vsa_controller_lqr_step1_body, the values between them in w
  * stack: at most PANDA_VSA_CONTROLLER_LQR_STACK_BOUND = 6160 bytes for the flat call, excluding libm
  * float: relative error 8.3e-08, 7.1 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)

@@ -6129,32 +6129,32 @@ static const planar2_antagonistic_exponential_int planar2_antagonistic_exponenti
 
 /* controller_feedforward_pd is composed of calls: planar2_antagonistic_exponential_feedforward_body, planar2_antagonistic_exponential_controller_feedforward_pd_step1_body */
 
-static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_controller_feedforward_pd_step1_body(const planar2_antagonistic_exponential_real* x0, const planar2_antagonistic_exponential_real* x1, const planar2_antagonistic_exponential_real* x2, const planar2_antagonistic_exponential_real* x3, const planar2_antagonistic_exponential_real* x4, const planar2_antagonistic_exponential_real* x5, const planar2_antagonistic_exponential_real* x6, planar2_antagonistic_exponential_real* r0) {
+static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_controller_feedforward_pd_step1_body(const planar2_antagonistic_exponential_real* x0, const planar2_antagonistic_exponential_real* x3, const planar2_antagonistic_exponential_real* x4, const planar2_antagonistic_exponential_real* x5, const planar2_antagonistic_exponential_real* x6, const planar2_antagonistic_exponential_real* x7, const planar2_antagonistic_exponential_real* x8, planar2_antagonistic_exponential_real* r0) {
   planar2_antagonistic_exponential_real w0, w1, w2, w3, w4;
-  w0 = x2[0] - x0[6];
+  w0 = x4[0] - x0[6];
   w0 = 10.0 * w0;
-  w1 = x1[0] - x0[4];
+  w1 = x3[0] - x0[4];
   w1 = 115.00000000000001 * w1;
   w0 = w1 + w0;
-  w0 = x3[0] + w0;
-  w1 = x2[1] - x0[7];
+  w0 = x5[0] + w0;
+  w1 = x4[1] - x0[7];
   w1 = 5.641659330374354 * w1;
-  w2 = x1[1] - x0[5];
+  w2 = x3[1] - x0[5];
   w2 = 115.0 * w2;
   w1 = w2 + w1;
-  w1 = x3[1] + w1;
-  w2 = x5[0] - x0[10];
+  w1 = x5[1] + w1;
+  w2 = x7[0] - x0[10];
   w2 = 0.6 * w2;
-  w3 = x4[0] - x0[8];
+  w3 = x6[0] - x0[8];
   w3 = 9.0 * w3;
   w2 = w3 + w2;
-  w2 = x6[0] + w2;
-  w3 = x5[1] - x0[11];
+  w2 = x8[0] + w2;
+  w3 = x7[1] - x0[11];
   w3 = 0.48 * w3;
-  w4 = x4[1] - x0[9];
+  w4 = x6[1] - x0[9];
   w4 = 7.2 * w4;
   w3 = w4 + w3;
-  w3 = x6[1] + w3;
+  w3 = x8[1] + w3;
   if (r0) {
     r0[0] = w0;
     r0[1] = w1;
@@ -6464,32 +6464,32 @@ static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_ex
   r5[1] = w0;
 }
 
-static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_controller_motor_pd_step2_body(const planar2_antagonistic_exponential_real* x0, const planar2_antagonistic_exponential_real* x1, const planar2_antagonistic_exponential_real* x2, const planar2_antagonistic_exponential_real* x3, const planar2_antagonistic_exponential_real* x4, const planar2_antagonistic_exponential_real* x5, const planar2_antagonistic_exponential_real* x6, planar2_antagonistic_exponential_real* r0) {
+static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_controller_motor_pd_step2_body(const planar2_antagonistic_exponential_real* x0, const planar2_antagonistic_exponential_real* x3, const planar2_antagonistic_exponential_real* x4, const planar2_antagonistic_exponential_real* x5, const planar2_antagonistic_exponential_real* x6, const planar2_antagonistic_exponential_real* x7, const planar2_antagonistic_exponential_real* x8, planar2_antagonistic_exponential_real* r0) {
   planar2_antagonistic_exponential_real w0, w1, w2, w3, w4;
-  w0 = x2[0] - x0[6];
+  w0 = x4[0] - x0[6];
   w0 = 10.0 * w0;
-  w1 = x1[0] - x0[4];
+  w1 = x3[0] - x0[4];
   w1 = 115.00000000000001 * w1;
   w0 = w1 + w0;
-  w0 = x3[0] + w0;
-  w1 = x2[1] - x0[7];
+  w0 = x5[0] + w0;
+  w1 = x4[1] - x0[7];
   w1 = 5.641659330374354 * w1;
-  w2 = x1[1] - x0[5];
+  w2 = x3[1] - x0[5];
   w2 = 115.0 * w2;
   w1 = w2 + w1;
-  w1 = x3[1] + w1;
-  w2 = x5[0] - x0[10];
+  w1 = x5[1] + w1;
+  w2 = x7[0] - x0[10];
   w2 = 0.6 * w2;
-  w3 = x4[0] - x0[8];
+  w3 = x6[0] - x0[8];
   w3 = 9.0 * w3;
   w2 = w3 + w2;
-  w2 = x6[0] + w2;
-  w3 = x5[1] - x0[11];
+  w2 = x8[0] + w2;
+  w3 = x7[1] - x0[11];
   w3 = 0.48 * w3;
-  w4 = x4[1] - x0[9];
+  w4 = x6[1] - x0[9];
   w4 = 7.2 * w4;
   w3 = w4 + w3;
-  w3 = x6[1] + w3;
+  w3 = x8[1] + w3;
   if (r0) {
     r0[0] = w0;
     r0[1] = w1;
@@ -6632,7 +6632,7 @@ const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_con
 }
 #endif /* planar2_antagonistic_exponential_controller_motor_pd */
 
-/* ---- controller_lqr: u = sat(u_d + K (x_d - x)), x_d, u_d = feedforward(jets), K = dlqr of the ZOH linearization at rest at home, Q = diag(1/x_scale^2), R = diag(1/u_scale^2) */
+/* ---- controller_lqr: u = sat(u_d + K (x_d - x)), x_d, u_d = feedforward(jets), K = dlqr of the ZOH linearization at rest at the design configuration, Q = diag(1/x_scale^2), R = diag(1/u_scale^2) */
 #if !defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_SELECT) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_CONTROLLER_LQR)
 static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_lqr_sp_in0[3] = {12, 1, 1};
 static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_lqr_sp_in1[3] = {2, 1, 1};

@@ -4494,20 +4494,20 @@ static const planar2_elastic_int planar2_elastic_controller_feedforward_pd_sp_ou
 
 /* controller_feedforward_pd is composed of calls: planar2_elastic_feedforward_body, planar2_elastic_controller_feedforward_pd_step1_body */
 
-static PLANAR2_ELASTIC_OUT_OF_LINE void planar2_elastic_controller_feedforward_pd_step1_body(const planar2_elastic_real* x0, const planar2_elastic_real* x1, const planar2_elastic_real* x2, const planar2_elastic_real* x3, planar2_elastic_real* r0) {
+static PLANAR2_ELASTIC_OUT_OF_LINE void planar2_elastic_controller_feedforward_pd_step1_body(const planar2_elastic_real* x0, const planar2_elastic_real* x3, const planar2_elastic_real* x4, const planar2_elastic_real* x5, planar2_elastic_real* r0) {
   planar2_elastic_real w0, w1, w2;
-  w0 = x2[0] - x0[6];
+  w0 = x4[0] - x0[6];
   w0 = 25.0 * w0;
-  w1 = x1[0] - x0[4];
+  w1 = x3[0] - x0[4];
   w1 = 800.0 * w1;
   w0 = w1 + w0;
-  w0 = x3[0] + w0;
-  w1 = x2[1] - x0[7];
+  w0 = x5[0] + w0;
+  w1 = x4[1] - x0[7];
   w1 = 11.76367289582637 * w1;
-  w2 = x1[1] - x0[5];
+  w2 = x3[1] - x0[5];
   w2 = 500.0 * w2;
   w1 = w2 + w1;
-  w1 = x3[1] + w1;
+  w1 = x5[1] + w1;
   if (r0) {
     r0[0] = w0;
     r0[1] = w1;
@@ -4664,20 +4664,20 @@ static PLANAR2_ELASTIC_OUT_OF_LINE void planar2_elastic_controller_motor_pd_step
   r3[1] = w1;
 }
 
-static PLANAR2_ELASTIC_OUT_OF_LINE void planar2_elastic_controller_motor_pd_step2_body(const planar2_elastic_real* x0, const planar2_elastic_real* x1, const planar2_elastic_real* x2, const planar2_elastic_real* x3, planar2_elastic_real* r0) {
+static PLANAR2_ELASTIC_OUT_OF_LINE void planar2_elastic_controller_motor_pd_step2_body(const planar2_elastic_real* x0, const planar2_elastic_real* x3, const planar2_elastic_real* x4, const planar2_elastic_real* x5, planar2_elastic_real* r0) {
   planar2_elastic_real w0, w1, w2;
-  w0 = x2[0] - x0[6];
+  w0 = x4[0] - x0[6];
   w0 = 25.0 * w0;
-  w1 = x1[0] - x0[4];
+  w1 = x3[0] - x0[4];
   w1 = 800.0 * w1;
   w0 = w1 + w0;
-  w0 = x3[0] + w0;
-  w1 = x2[1] - x0[7];
+  w0 = x5[0] + w0;
+  w1 = x4[1] - x0[7];
   w1 = 11.76367289582637 * w1;
-  w2 = x1[1] - x0[5];
+  w2 = x3[1] - x0[5];
   w2 = 500.0 * w2;
   w1 = w2 + w1;
-  w1 = x3[1] + w1;
+  w1 = x5[1] + w1;
   if (r0) {
     r0[0] = w0;
     r0[1] = w1;
@@ -4760,7 +4760,7 @@ const planar2_elastic_int* planar2_elastic_controller_motor_pd_sparsity_out(plan
 }
 #endif /* planar2_elastic_controller_motor_pd */
 
-/* ---- controller_lqr: u = sat(u_d + K (x_d - x)), x_d, u_d = feedforward(jets), K = dlqr of the ZOH linearization at rest at home, Q = diag(1/x_scale^2), R = diag(1/u_scale^2) */
+/* ---- controller_lqr: u = sat(u_d + K (x_d - x)), x_d, u_d = feedforward(jets), K = dlqr of the ZOH linearization at rest at the design configuration, Q = diag(1/x_scale^2), R = diag(1/u_scale^2) */
 #if !defined(PLANAR2_ELASTIC_SELECT) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_LQR)
 static const planar2_elastic_int planar2_elastic_controller_lqr_sp_in0[3] = {8, 1, 1};
 static const planar2_elastic_int planar2_elastic_controller_lqr_sp_in1[3] = {2, 1, 1};

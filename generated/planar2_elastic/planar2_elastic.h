@@ -548,7 +548,7 @@ const char* planar2_elastic_controller_motor_pd_name_out(planar2_elastic_int i);
 const planar2_elastic_int* planar2_elastic_controller_motor_pd_sparsity_in(planar2_elastic_int i);
 const planar2_elastic_int* planar2_elastic_controller_motor_pd_sparsity_out(planar2_elastic_int i);
 
-/* controller_lqr: u = sat(u_d + K (x_d - x)), x_d, u_d = feedforward(jets), K = dlqr of the ZOH linearization at rest at home, Q = diag(1/x_scale^2), R = diag(1/u_scale^2)
+/* controller_lqr: u = sat(u_d + K (x_d - x)), x_d, u_d = feedforward(jets), K = dlqr of the ZOH linearization at rest at the design configuration, Q = diag(1/x_scale^2), R = diag(1/u_scale^2)
  * inputs: x[8], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], params[1]
  * outputs: tau[2]
  * operations: 369

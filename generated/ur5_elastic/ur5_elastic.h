@@ -500,13 +500,13 @@ const char* ur5_elastic_controller_motor_pd_name_out(ur5_elastic_int i);
 const ur5_elastic_int* ur5_elastic_controller_motor_pd_sparsity_in(ur5_elastic_int i);
 const ur5_elastic_int* ur5_elastic_controller_motor_pd_sparsity_out(ur5_elastic_int i);
 
-/* controller_lqr: u = sat(u_d + K (x_d - x)), x_d, u_d = feedforward(jets), K = dlqr of the ZOH linearization at rest at home, Q = diag(1/x_scale^2), R = diag(1/u_scale^2)
+/* controller_lqr: u = sat(u_d + K (x_d - x)), x_d, u_d = feedforward(jets), K = dlqr of the ZOH linearization at rest at the design configuration, Q = diag(1/x_scale^2), R = diag(1/u_scale^2)
  * inputs: x[24], q_d[6], dq_d[6], ddq_d[6], q3_d[6], q4_d[6]
  * outputs: tau[6]
  * operations: 2753
  * work: UR5_ELASTIC_CONTROLLER_LQR_SZ_WORK = 24 reals (192 bytes, flat); calls ur5_elastic_feedforward_body, ur5_elastic_controller_lqr_step1_body, the values between them in w
  * stack: at most UR5_ELASTIC_CONTROLLER_LQR_STACK_BOUND = 4696 bytes for the flat call, excluding libm
- * float: relative error 2.2e-06, 5.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 3.9e-06, 5.4 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define UR5_ELASTIC_CONTROLLER_LQR_SZ_ARG 6
 #define UR5_ELASTIC_CONTROLLER_LQR_SZ_RES 1
@@ -530,7 +530,7 @@ const ur5_elastic_int* ur5_elastic_controller_lqr_sparsity_out(ur5_elastic_int i
  * operations: 2417
  * work: UR5_ELASTIC_CONTROLLER_PASSIVITY_SZ_WORK = 24 reals (192 bytes, flat); calls ur5_elastic_feedforward_body, ur5_elastic_controller_passivity_step1_body, the values between them in w
  * stack: at most UR5_ELASTIC_CONTROLLER_PASSIVITY_STACK_BOUND = 4696 bytes for the flat call, excluding libm
- * float: relative error 1.5e-07, 6.8 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 1.9e-07, 6.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define UR5_ELASTIC_CONTROLLER_PASSIVITY_SZ_ARG 6
 #define UR5_ELASTIC_CONTROLLER_PASSIVITY_SZ_RES 1

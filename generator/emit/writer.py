@@ -259,14 +259,18 @@ def _remove_empty(directories: list[Path]) -> None:
 def write_file(text: str | bytes, path: Path, force: bool = False) -> None:
     """Replace the single file `path` atomically: a new temporary file beside it (created
     exclusively, so nothing already there is followed or truncated), fsync, rename. An existing
-    file (or a symbolic link there, dangling or not) is replaced only with `force`. A full disk or
-    any other OS error is a message naming `path`; the old file stays as it was."""
+    file (or a symbolic link there, dangling or not) is replaced only with `force`; a directory, device,
+    FIFO or socket never (`-o /dev/null --force` as root would replace the system's /dev/null). A full
+    disk or any other OS error is a message naming `path`; the old file stays as it was."""
     path = Path(os.path.abspath(path))
     if path.is_symlink() or path.exists():
         if not force:
             raise UserError(f"{path} exists; pass --force to overwrite it", Location(str(path)))
         if path.is_dir():
             raise UserError("output path is a directory", Location(str(path)))
+        if not path.is_symlink() and not path.is_file():
+            raise UserError("output path is not a regular file (a device, FIFO or socket): never replaced",
+                            Location(str(path)))
     _refuse_symlinks(path.parent)
     with _locked_parent(path):
         descriptor, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".vsagen-tmp", dir=path.parent)

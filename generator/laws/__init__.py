@@ -44,7 +44,7 @@ def _lqr(model: BuiltModel, side, declared: LawDeclaration) -> tuple:
     k, scales = lqr_gain(model, side, declared)
     gains = (("K", tuple(tuple(float(v) for v in row) for row in k)),) + tuple(
         (key, tuple(float(v) for v in values)) for key, values in scales.items())
-    rules = (("K", "dlqr of the ZOH linearization at rest at home"),) + tuple(
+    rules = (("K", "dlqr of the ZOH linearization at rest at the design configuration"),) + tuple(
         (key, "given" if declared.gain(key) else f"default {SCALES[key]:g}") for key in scales)
     return lqr_law(model, side, k), gains, rules
 

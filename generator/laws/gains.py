@@ -4,9 +4,9 @@ Each channel c (`motor_side.Channel`: θ, or k, p, s) is a second-order loop of 
 
     I_c,i ẍ_i + K_D,i ẋ_i + K_P,i x_i = …,   I_c,i the diagonal of (∂ẍ_c/∂u_c)⁻¹
 
-of the model's dynamics at rest at the home position (q = 0 clipped into the ranges, a stiffness at the
-centre of its range, the runtime parameters at their defaults): the reflected motor inertia B_i for θ
-(rotors included), M_ii(q_home) on a rigid arm, 1/γ_i for a stiffness servo k̈ = β + γ τ_k.
+of the model's dynamics at rest at the design configuration (`design_configuration`: the experiment's initial q, else
+q = 0; a stiffness at the centre of its range, the runtime parameters at their defaults): the reflected motor inertia B_i for θ
+(rotors included), M_ii at the design configuration on a rigid arm, 1/γ_i for a stiffness servo k̈ = β + γ τ_k.
 
 The first channel (θ; p; q) takes `kp`, `kd` as given. Where it acts through a spring K onto a link of
 inertia m = M_ii (θ, p) the default is rule R1 (`_stiff_joint`): K_P = K, K_D = min(1.86 √(K max(m, I)),
@@ -36,23 +36,31 @@ from .motor_side import MotorSide
 RATE_SAMPLES = 20  # samples per period of the motor loop's natural frequency at the default ω
 CONTINUOUS_FACTOR = 4.0  # the default ω of a law without a control rate: this times the fastest tracking pole
 DEFAULT_ZETA = 1.0
-INERTIA = {"theta": "B_i (the reflected motor inertia)", "q": "M_ii(q_home)", "p": "B_i (the motors' inertia)",
+INERTIA = {"theta": "B_i (the reflected motor inertia)", "q": "M_ii(q_0)", "p": "B_i (the motors' inertia)",
            "k": "1/gamma_i (the stiffness actuator k'' = beta + gamma u; 1 for the ideal one)", "s": "B_i (the motors' inertia)"}
 
 
+def design_configuration(spec) -> np.ndarray:
+    """Where the gains are designed: the model's experiment's initial q (where the firmware starts), else the
+    home position q = 0; clipped into the q range."""
+    low, high = np.array(spec.range("q")).T
+    q = np.array(spec.experiment.q.initial) if spec.experiment is not None else np.zeros(spec.n)
+    return np.clip(q, low, high)
+
+
 def _rest_values(model: BuiltModel, side: MotorSide) -> dict[str, np.ndarray]:
-    """The jets at rest at home, q = 0 clipped into the ranges and a stiffness at its range's centre."""
+    """The jets at rest at `design_configuration`, a stiffness at its range's centre."""
     spec = model.spec
-    home, centre = Sampler(spec, 0, at="zero"), Sampler(spec, 0, at="centre")
+    centre = Sampler(spec, 0, at="centre")
     sizes = {argument: rows for argument, (_, rows, _) in zip(side.arguments, side.reference.inputs)}
     values = {name: np.zeros(sizes.get(name, spec.n)) for name in side.jets}
-    for name in side.rest_jets:
-        values[name] = home.range("q") if name == "q_d" else centre.range(name.removesuffix("_d"))
+    for name in side.rest_jets:  # (Sampler.value: a mixed arm's k_d over its vsa joints)
+        values[name] = design_configuration(spec) if name == "q_d" else centre.value(name, sizes[name])
     return values | {LOAD_INPUT: np.zeros(spec.n), PARAMS: np.array(model.parameter_defaults)}
 
 
 def rest_point(model: BuiltModel, side: MotorSide) -> tuple[np.ndarray, np.ndarray, dict]:
-    """(x0, u0, values): the model at rest at home (`_rest_values`: the reference's jets there, its outputs,
+    """(x0, u0, values): the model at rest at the design configuration (`_rest_values`: the reference's jets there, its outputs,
     p) with the static input u0 that holds it."""
     values = _rest_values(model, side)
     reference = side.reference.function
@@ -95,13 +103,14 @@ def two_mass(model: BuiltModel, side: MotorSide) -> list[TwoMass]:
     for k, c in enumerate(side.channels):
         rows, columns = slice(c.rate, c.rate + c.size), slice(c.position, c.position + c.size)
         inertia = np.diag(np.linalg.inv(b[rows, c.output:c.output + c.size]))
-        if c.name == "q" or k:  # a rigid arm's q, a stiffness's channel: no spring between it and the link
+        coupling = a[[n + j for j in c.joints], columns]  # ∂q̈/∂x_c over the channel's joints
+        if c.link_pd:  # a mixed arm's τ_r: ∂q̈/∂τ_r = M⁻¹ there, M_ii ≈ 1 / (M⁻¹)_ii
+            out.append(TwoMass(inertia, np.zeros(c.size), 1 / np.diag(coupling)))
+        elif c.name == "q" or k:  # a rigid arm's q, a stiffness's channel: no spring between it and the link
             out.append(TwoMass(inertia, np.zeros(c.size), inertia))
-            continue
-        spring = -inertia * np.diag(a[rows, columns])
-        coupling = a[n:2 * n, columns]  # ∂q̈/∂x_c = M⁻¹ K (a channel over all n joints)
-        link = np.diag(np.linalg.inv(coupling) * spring[None, :]) if coupling.shape == (c.size, c.size) else inertia
-        out.append(TwoMass(inertia, spring, link))
+        else:  # ∂q̈/∂θ = M⁻¹ K
+            spring = -inertia * np.diag(a[rows, columns])
+            out.append(TwoMass(inertia, spring, np.diag(np.linalg.inv(coupling)) * spring))
     return out
 
 
@@ -161,21 +170,40 @@ def _stiffness(model: BuiltModel, name: str, inertia: np.ndarray, given: dict) -
             [(key, "given" if key in given else rules[j]) for j, key in enumerate(keys)])
 
 
+SERVO_SPLIT = 4.0  # a mixed arm's rigid joints: the link PD this many times slower than the τ_r servo
+
+
+def _torque_servo(model: BuiltModel, joint: TwoMass, given: dict) -> tuple[list, list]:
+    """A mixed arm's rigid joints: the τ_r servo (a double integrator of the compensator, inertia 1) at the
+    default ω, K_P,τ = ω², K_D,τ = 2ω, and the link PD in its reference at ω_q = ω / SERVO_SPLIT,
+    K_P,q = M_ii ω_q², K_D,q = 2 M_ii ω_q."""
+    omega, rule = default_omega(model)
+    slow = omega / SERVO_SPLIT
+    derived = {"kp_tau_r": (omega ** 2 * joint.inertia, f"K_P = omega^2, {rule}"),
+               "kd_tau_r": (2 * omega * joint.inertia, f"K_D = 2 omega, {rule}"),
+               "kp_q": (joint.link * slow ** 2, f"K_P,q = M_ii (omega / {SERVO_SPLIT:g})^2"),
+               "kd_q": (2 * joint.link * slow, f"K_D,q = 2 M_ii omega / {SERVO_SPLIT:g}")}
+    return ([(key, given.get(key) or tuple(float(v) for v in value)) for key, (value, _) in derived.items()],
+            [(key, "given" if key in given else why) for key, (_, why) in derived.items()])
+
+
 def pd_gains(model: BuiltModel, side: MotorSide, declared: LawDeclaration
              ) -> tuple[tuple[tuple[str, tuple[float, ...]], ...], tuple[tuple[str, str], ...]]:
     """Per channel its (K_P, K_D) per joint, keyed kp, kd (first channel), kp_<c>, kd_<c>, and the rule of each."""
     given = dict(declared.gains)
     names = [c.name for c in side.channels]
+    suffixes = names[1:] + (["q"] if "tau_r" in names else [])  # (kp_q, kd_q: the link PD of the τ_r channel)
     for key in given:
         channel = key.partition("_")[2]
-        if channel and channel not in names[1:]:
+        if channel and channel not in suffixes:
             raise UserError(f"{declared.name}'s gain {key}: {model.spec.name} has no stiffness channel '{channel}' "
                             f"(its channels: {', '.join(names)})", declared.location)
     gains, rules = [], []
     for k, (channel, joint) in enumerate(zip(side.channels, two_mass(model, side))):
-        # (a second channel is a stiffness's: its family requires control.stiffness_tracking)
-        part = _first(model, channel.name, joint, given) if k == 0 else \
-            _stiffness(model, channel.name, joint.inertia, given)
+        mine = {key: tuple(values[j] for j in channel.joints) for key, values in given.items()}  # its joints'
+        # (a stiffness's channel: its family requires control.stiffness_tracking)
+        part = (_first(model, channel.name, joint, mine) if k == 0 else _torque_servo(model, joint, mine)
+                if channel.link_pd else _stiffness(model, channel.name, joint.inertia, mine))
         gains += part[0]
         rules += part[1]
     return tuple(gains), tuple(rules)

@@ -39,6 +39,12 @@ def torque_bound(spec: ModelSpec, name: str = "tau") -> tuple[float, ...] | None
     return tuple(bound) if found else None
 
 
+def channel_bound(spec: ModelSpec, channel) -> tuple[float, ...] | None:
+    """ū of a channel's input block over its joints (`motor_side.Channel`), or None without a limit on it."""
+    bound = torque_bound(spec, channel.block)
+    return None if bound is None else tuple(bound[j] for j in channel.joints)
+
+
 def saturated(u: ca.SX, bound: tuple[float, ...] | None) -> ca.SX:
     """min(max(u, −ū), ū) per entry: the law's command kept within the actuator's limits (a feedback part
     beyond them would only be clipped by the amplifier; the law says so itself, and its C never asks

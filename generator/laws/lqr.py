@@ -4,7 +4,8 @@
 
 x_d, u_d the feedforward's state and input for the reference jets (`motor_side`: q_d, q̇_d and each
 channel's reference), (A_d, B_d) the zero-order-hold discretization at the control period T of the
-linearization ẋ = A δx + B δu of `dynamics` at rest at the home position (`gains.rest_point`), and
+linearization ẋ = A δx + B δu of `dynamics` at rest at the design configuration (`gains.rest_point`: the
+experiment's initial q, else q = 0), and
 Bryson's weights Q = diag(1/x̄²), R = diag(1/ū²) from the scales: link positions q̄ (rad), speeds, the
 channels' positions and speeds, and the input ū. K is a constant of the C, computed at build time for
 that point: the law tracks through its feedforward, and its feedback is exact for the linearization
@@ -25,7 +26,7 @@ from ..families.model import BuiltModel, GeneratedFunction, Step, compose
 from ..spec.laws import LawDeclaration
 from ..spec.outputs import PARAMS
 from .gains import linearization
-from .law import saturated, torque_bound
+from .law import channel_bound, saturated
 from .motor_side import MotorSide
 from .pd import reference_guards
 from .riccati import dlqr, zoh
@@ -33,7 +34,7 @@ from .riccati import dlqr, zoh
 # Bryson's scales x̄, ū of the default weights: the errors the law trades against one newton metre
 SCALES = {"q_scale": 1e-3, "dq_scale": 1e-2, "motor_scale": 1e-2, "dmotor_scale": 1.0, "u_scale": 1.0}
 EQUATION = ("u = sat(u_d + K (x_d - x)), x_d, u_d = feedforward(jets), K = dlqr of the ZOH linearization at rest at "
-            "home, Q = diag(1/x_scale^2), R = diag(1/u_scale^2)")
+            "the design configuration, Q = diag(1/x_scale^2), R = diag(1/u_scale^2)")
 
 
 def _period(model: BuiltModel) -> float:
@@ -55,14 +56,14 @@ def lqr_gain(model: BuiltModel, side: MotorSide, declared: LawDeclaration) -> tu
     u_scale = np.zeros(b.shape[1])
     for c in side.channels:
         if c.name != "q":  # a rigid arm's channel is q itself
-            x_scale[c.position:c.position + c.size] = scales["motor_scale"][:c.size]
-            x_scale[c.rate:c.rate + c.size] = scales["dmotor_scale"][:c.size]
-        u_scale[c.output:c.output + c.size] = scales["u_scale"][:c.size]
+            x_scale[c.position:c.position + c.size] = scales["motor_scale"][list(c.joints)]
+            x_scale[c.rate:c.rate + c.size] = scales["dmotor_scale"][list(c.joints)]
+        u_scale[c.output:c.output + c.size] = scales["u_scale"][list(c.joints)]
     a_d, b_d = zoh(a, b, _period(model))
     try:
         k = dlqr(a_d, b_d, np.diag(1 / x_scale ** 2), np.diag(1 / u_scale ** 2))
     except (ValueError, np.linalg.LinAlgError) as exc:
-        raise UserError(f"the law lqr: no LQ gain for {model.spec.name} at rest at home ({exc})", declared.location,
+        raise UserError(f"the law lqr: no LQ gain for {model.spec.name} at rest at the design configuration ({exc})", declared.location,
                         "Check the model's linearization there, or give other scales.") from None
     return k, scales
 
@@ -84,7 +85,7 @@ def lqr_law(model: BuiltModel, side: MotorSide, k: np.ndarray) -> GeneratedFunct
         u_d[c.output:c.output + c.size] = nominal
     u = u_d + ca.DM(k) @ (x_d - term_x)
     for c in side.channels:
-        u[c.output:c.output + c.size] = saturated(u[c.output:c.output + c.size], torque_bound(model.spec, c.block))
+        u[c.output:c.output + c.size] = saturated(u[c.output:c.output + c.size], channel_bound(model.spec, c))
     term = ca.Function("lqr_term", term_inputs, [u], {"cse": True})
     values = ("x", "q_d", "dq_d") + tuple(name for c in side.channels
                                          for name in (c.reference, c.reference_rate, c.nominal))

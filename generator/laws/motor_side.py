@@ -21,11 +21,15 @@ from ..families.load import LOAD_INPUT
 from ..families.model import BuiltModel, GeneratedFunction
 from ..spec.outputs import PARAMS
 
-# per family, each channel: (position block of x, its rate block, the input block of u it drives)
+# per family, each channel: (position block of x, its rate block, the input block of u it drives); the first
+# is the motor's (or a rigid arm's link), the others a stiffness's (k, s) or a mixed arm's rigid torques τ_r
 CHANNELS = {"elastic": (("theta", "dtheta", "tau"),),
             "vsa": (("theta", "dtheta", "tau"), ("k", "dk", "u_k"), ("k", "dk", "tau_k")),
             "antagonistic": (("p", "dp", "tau"), ("s", "ds", "tau_k")),
-            "rigid": (("q", "dq", "tau"),)}
+            "rigid": (("q", "dq", "tau"),),
+            "mixed": (("theta", "dtheta", "tau"), ("k", "dk", "u_k"), ("tau_r", "dtau_r", "ddtau_r"))}
+# a mixed arm's channel of blocks over some joints only: the transmissions of its joints
+MIXED_JOINTS = {"theta": ("elastic", "vsa"), "k": ("vsa",), "tau_r": ("rigid",)}
 
 
 @dataclass(frozen=True)
@@ -43,6 +47,13 @@ class Channel:
     nominal: str
     output: int  # offset in u
     block: str = ""  # the input block of u (tau, u_k, tau_k), whose limits bound it
+    joints: tuple[int, ...] = ()  # the joint of each entry
+
+    @property
+    def link_pd(self) -> bool:
+        """A mixed arm's rigid joints: the channel is the compensator's torque state τ_r, whose reference
+        carries a PD on the links, τ_r,d + K_P,q (q_d − q) + K_D,q (q̇_d − q̇) over its joints."""
+        return self.name == "tau_r"
 
 
 @dataclass(frozen=True)
@@ -69,9 +80,6 @@ def _blocks(model: BuiltModel, key: str) -> dict[str, tuple[int, int]]:
 
 def _refusal(model: BuiltModel) -> str | None:
     spec = model.spec
-    if spec.family not in CHANNELS:
-        return (f"the {spec.family} family: a rigid joint's torque is a state of its compensator there, which a "
-                "motor-side PD does not set (not built yet)")
     if spec.drive.design_model == "complete":
         return ("the complete design model's law commands the dynamic extension's input w, not the motor torque; "
                 "a motor-side law is for the reduced design model")
@@ -114,7 +122,10 @@ def motor_side(model: BuiltModel) -> MotorSide | str:
         wanted = (f"{position}_d", f"d{position}_d", f"{block}_d")
         if not set(wanted) <= known or wanted[2] not in outputs:
             return f"no reference for the channel {position} -> {block} (needs {', '.join(wanted)})"
-        channels.append(Channel(position, x[position][0], x[rate][0], x[position][1], *wanted, u[block][0], block))
+        joints = (model.spec.joints(*MIXED_JOINTS[position]) if model.spec.family == "mixed"
+                  else tuple(range(model.spec.n)))
+        channels.append(Channel(position, x[position][0], x[rate][0], x[position][1], *wanted, u[block][0], block,
+                                joints))
         covered |= {position, rate}
     if set(x) - covered or sum(c.size for c in channels) != sum(size for _, size in u.values()):
         return f"a state of blocks {list(x)} and inputs {list(u)}, beyond the motor-side channels"

@@ -7,7 +7,7 @@ Control"), around the feedforward of an elastic arm:
 model's `link_force`), τ̇_J its rate along (q̇, θ̇), and τ_J,d, τ̇_J,d both at the feedforward's state
 x_d = (q_d, q̇_d, θ_d, θ̇_d). K_T scales the motor inertia the loop sees to B_θ = B / (1 + K_T) (Ott's
 form), K_S damps the joint torque. Per joint the four gains place the two-mass loop (link m = M_ii,
-motor B, spring K, motor damping D, at rest at home) on
+motor B, spring K, motor damping D, at rest at the design configuration) on
 
     (s² + 2ζ₁ω₁ s + ω₁²)(s² + 2ζ₂ω₂ s + ω₂²) = s⁴ + a₃ s³ + a₂ s² + a₁ s + a₀:
     K_P = a₀ B m / K,  K_D = a₁ B m / K − D,  K_S = (a₃ B − D − K_D) / K,  K_T = ((a₂ − K/m) B − K_P) / K − 1
@@ -29,7 +29,7 @@ from ..families.model import BuiltModel, GeneratedFunction, Step, compose
 from ..spec.laws import LawDeclaration
 from ..spec.outputs import PARAMS
 from .gains import linearization, two_mass
-from .law import saturated, torque_bound
+from .law import channel_bound, saturated
 from .motor_side import MotorSide
 from .pd import reference_guards
 
@@ -41,8 +41,10 @@ EQUATION = ("u = sat(tau_d + K_P (theta_d - theta) + K_D (dtheta_d - dtheta) + K
 
 def applies(model: BuiltModel, side: MotorSide) -> str | None:
     """Why the law does not apply (None: it does): an elastic arm whose joint torque is a function of q, θ."""
-    if [c.name for c in side.channels] != ["theta"] or model.link_force is None:
-        return f"the {model.spec.family} family: its joint torque depends on the stiffness state (not built yet)"
+    names = [c.name for c in side.channels]
+    if names != ["theta"] or model.link_force is None:
+        return (f"the {model.spec.family} family's channels ({', '.join(names)}): the joint torque of a vsa or "
+                "antagonistic joint depends on the stiffness state, a rigid joint has none (built for elastic arms)")
     force = model.link_force
     x, u = ca.SX.sym("x", force.size1_in(0)), ca.SX.sym("u", force.size1_in(1))
     p = [ca.SX.sym("p", force.size1_in(2))] if force.n_in() == 3 else []
@@ -118,7 +120,7 @@ def passivity_law(model: BuiltModel, side: MotorSide, gains: dict) -> GeneratedF
     theta, dtheta = term_x[c.position:c.position + n], term_x[c.rate:c.rate + n]
     g = {key: ca.DM(gains[key]) for key in GAINS}
     u = saturated(tau_d + g["kp"] * (theta_d - theta) + g["kd"] * (dtheta_d - dtheta) + g["kt"] * (tau_jd - tau_j)
-                  + g["ks"] * (dtau_jd - dtau_j), torque_bound(model.spec, c.block))
+                  + g["ks"] * (dtau_jd - dtau_j), channel_bound(model.spec, c))
     term = ca.Function("passivity_term", [term_x, q_d, dq_d, theta_d, dtheta_d, tau_d] + p, [u], {"cse": True})
     steps = [Step(side.reference.function, side.arguments, side.results, callee=side.reference.name),
              Step(term, ("x", "q_d", "dq_d", c.reference, c.reference_rate, c.nominal) + ((PARAMS,) if p else ()),

@@ -20,7 +20,7 @@ import casadi as ca
 from ..families.load import LOAD_INPUT
 from ..families.model import BuiltModel, GeneratedFunction, Step, compose
 from ..spec.outputs import PARAMS
-from .law import saturated, torque_bound
+from .law import channel_bound, saturated
 from .motor_side import MotorSide
 
 EQUATIONS = {"feedforward_pd": "u = sat(u_d + K_P (x_d - x) + K_D (dx_d - dx)) per motor channel (theta; k, s), "
@@ -29,18 +29,26 @@ EQUATIONS = {"feedforward_pd": "u = sat(u_d + K_P (x_d - x) + K_D (dx_d - dx)) p
                          "at rest at the set point (theta_bar = q_d + K^-1 g(q_d), tau_bar = g(q_d))"}
 
 
-def _pd_step(model: BuiltModel, side: MotorSide, gains: dict, values: tuple[str, ...]) -> Step:
-    """u = sat(u_d + K_P (x_d − x) + K_D (ẋ_d − ẋ)) of x and, per channel, the named (x_d, ẋ_d, u_d) `values`."""
-    x = ca.SX.sym("x", model.function("dynamics").size1_in(0))
-    inputs, u = [x], ca.SX.zeros(side.nu)
+def _pd_step(model: BuiltModel, side: MotorSide, gains: dict, values: tuple[str, ...], rate: str) -> Step:
+    """u = sat(u_d + K_P (x_d − x) + K_D (ẋ_d − ẋ)) of x, q_d, q̇_d and, per channel, the named (x_d, ẋ_d, u_d)
+    `values` (a mixed arm's τ_r channel: x_d + K_P,q (q_d − q) + K_D,q (q̇_d − q̇) over its joints; q̇_d the value
+    named `rate`)."""
+    n = model.spec.n
+    x, q_d, dq_d = ca.SX.sym("x", model.function("dynamics").size1_in(0)), ca.SX.sym("q_d", n), ca.SX.sym("dq_d", n)
+    inputs, u = [x, q_d, dq_d], ca.SX.zeros(side.nu)
     for k, c in enumerate(side.channels):
         suffix = f"_{c.name}" if k else ""
         ref, ref_rate, nominal = (ca.SX.sym(f"{name}{suffix}", c.size) for name in ("x_d", "dx_d", "u_d"))
         inputs += [ref, ref_rate, nominal]
+        if c.link_pd:
+            joints = list(c.joints)
+            ref = ref + ca.DM(gains["kp_q"]) * (q_d[joints] - x[joints]) + ca.DM(gains["kd_q"]) * (
+                dq_d[joints] - x[[n + j for j in joints]])
         feedback = (ca.DM(gains[f"kp{suffix}"]) * (ref - x[c.position:c.position + c.size])
                     + ca.DM(gains[f"kd{suffix}"]) * (ref_rate - x[c.rate:c.rate + c.size]))
-        u[c.output:c.output + c.size] = saturated(nominal + feedback, torque_bound(model.spec, c.block))
-    return Step(ca.Function("motor_pd_term", inputs, [u], {"cse": True}), ("x",) + values, (side.input_name,))
+        u[c.output:c.output + c.size] = saturated(nominal + feedback, channel_bound(model.spec, c))
+    return Step(ca.Function("motor_pd_term", inputs, [u], {"cse": True}), ("x", "q_d", rate) + values,
+                (side.input_name,))
 
 
 def reference_guards(reference: GeneratedFunction, arguments: tuple[str, ...]):
@@ -88,6 +96,6 @@ def pd_law(model: BuiltModel, side: MotorSide, law: str, gains: dict) -> Generat
     else:  # the tracking law calls the feedforward's body
         steps.append(Step(reference.function, arguments, side.results, callee=reference.name))
     values = tuple(rest.get(name, name) for c in side.channels for name in (c.reference, c.reference_rate, c.nominal))
-    steps.append(_pd_step(model, side, gains, values))
+    steps.append(_pd_step(model, side, gains, values, rest.get("dq_d", "dq_d")))
     return compose(f"controller_{law}", inputs, steps, [side.input_name], EQUATIONS[law],
                    reference_guards(reference, arguments))

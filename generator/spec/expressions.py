@@ -185,10 +185,16 @@ class _Builder:
             while isinstance(node, ast.BinOp) and type(node.op) in _BINARY:
                 chain.append(node)
                 node = node.left
-            result = self.build(node, depth + 1)
-            for link in reversed(chain):
-                result = _BINARY[type(link.op)](result, self.build(link.right, depth + 1))
-            return result
+            result, terms = self.build(node, depth + 1), []
+            for link in reversed(chain):  # a run of + and - is one sum: sympy's Add of n terms sorts once, not n times
+                right = self.build(link.right, depth + 1)
+                if isinstance(link.op, (ast.Add, ast.Sub)):
+                    terms.append(right if isinstance(link.op, ast.Add) else -right)
+                    continue
+                if terms:
+                    result, terms = sympy_module().Add(result, *terms), []
+                result = _BINARY[type(link.op)](result, right)
+            return sympy_module().Add(result, *terms) if terms else result
         if isinstance(node, ast.Call):
             return self.call(node, depth)
         kind = type(node.op).__name__ if isinstance(node, (ast.BinOp, ast.UnaryOp)) else type(node).__name__

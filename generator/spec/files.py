@@ -5,8 +5,10 @@ controls. A committed `models/f.yaml -> ~/.git-credentials` would make any reade
 in its first error message. So every input file (model, experiment, URDF, CSV, manifest) is read
 through `read_input`, and every directory vsagen compares or writes through `escaping_link`:
 
-- a symbolic link that lives inside the working directory's tree and whose target leaves that tree
-  is refused, whichever component of the path it is (`generated -> ../outside` too);
+- a symbolic link that lives inside the working directory's tree, or inside the git checkout that
+  holds it (the nearest directory above it with a `.git`: CI may run `vsagen check
+  "$WORKSPACE"/models/*.yaml` from elsewhere), and whose target leaves that tree is refused,
+  whichever component of the path it is (`generated -> ../outside` too);
 - links inside the tree that stay inside it (`models/arm.yaml -> panda.yaml`) are followed, and so
   are links outside the tree, which the pull request cannot have made (the user typed that path);
 - a file is read no further than its limit plus one byte (a device or a huge file is refused unread).
@@ -27,15 +29,27 @@ def _inside(path: Path, tree: Path) -> bool:
     return path == tree or tree in path.parents
 
 
+def _checkout(directory: Path) -> Path | None:
+    """The nearest directory at or above `directory` (resolved) holding a `.git`, or None."""
+    for candidate in (directory, *directory.parents):
+        if (candidate / ".git").exists():
+            return candidate
+    return None
+
+
 def escaping_link(path: Path, tree: Path | None = None) -> Path | None:
     """The first component of `path` that is a symbolic link inside `tree` (default: the working
-    directory) with a target outside it; None when there is none."""
+    directory) or inside its own git checkout, with a target outside that tree; None when there is none."""
     tree = (tree or Path.cwd()).resolve()
     whole = Path(os.path.abspath(path))  # lexical: '..' folded, no link followed
     current = Path(whole.anchor)
     for part in whole.parts[1:]:
         current = current / part
-        if current.is_symlink() and _inside(current.parent.resolve(), tree) and not _inside(current.resolve(), tree):
+        if not current.is_symlink():
+            continue
+        where, target = current.parent.resolve(), current.resolve()
+        checkout = _checkout(where)
+        if any(t is not None and _inside(where, t) and not _inside(target, t) for t in (tree, checkout)):
             return current
     return None
 
@@ -45,7 +59,7 @@ def refuse_escaping_link(path: Path, what: str) -> None:
     link = escaping_link(path)
     if link is not None:
         raise UserError(f"the {what} is reached through the symbolic link {link}, whose target is outside the "
-                        "working directory; vsagen does not follow such a link", Location(str(path)),
+                        "working directory (or the git checkout that holds the link); vsagen does not follow such a link", Location(str(path)),
                         hint="Replace the link by the file itself, or run vsagen where the target is.")
 
 

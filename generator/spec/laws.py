@@ -28,7 +28,8 @@ from .yamlnode import Node
 OWN_LAW = {"rigid": "computed_torque", "elastic": "feedback_linearization", "vsa": "feedback_linearization",
            "antagonistic": "feedback_linearization", "mixed": "feedback_linearization"}
 # the laws a model may declare beyond its own, each with the gain keys it takes
-PD_GAINS = ("kp", "kd", "omega", "zeta", "kp_k", "kd_k", "kp_s", "kd_s")  # _k, _s: a vsa's k, an antagonistic s
+# _k, _s: a vsa's k, an antagonistic s; _tau_r, _q: a mixed arm's rigid joints (their torque servo, their link PD)
+PD_GAINS = ("kp", "kd", "omega", "zeta", "kp_k", "kd_k", "kp_s", "kd_s", "kp_tau_r", "kd_tau_r", "kp_q", "kd_q")
 LQR_SCALES = ("q_scale", "dq_scale", "motor_scale", "dmotor_scale", "u_scale")  # Bryson's x̄, ū
 EXTRA_LAWS = {"feedforward_pd": PD_GAINS, "motor_pd": PD_GAINS, "lqr": LQR_SCALES, "passivity": ("kp", "kd", "kt", "ks")}
 MAX_GAIN = 1e9  # a gain beyond this is a unit error (N m/rad): the Panda's springs are 6e3

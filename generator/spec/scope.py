@@ -9,8 +9,9 @@ import re
 
 import numpy as np
 
-from .expressions import ExpressionError, parse, sympy_module, value_at
-from .yamlnode import Node
+from .expressions import ExpressionError, parse, sympy_module, to_casadi, value_at
+from .expressions import MAX_MAGNITUDE
+from .yamlnode import MIN_MAGNITUDE, Node
 
 # Annotations of the spec's values for modules that do not import sympy (it loads on the first expression)
 Expr = "sympy.Expr | float"  # a field's value: a float for a plain number
@@ -113,20 +114,24 @@ class Scope:
         corner of that box (each axis's ends alone past 6 parameters) and at RANGE_DRAWS seeded points, so
         that (2.5 - m2)**(10**6), 1 at the nominal m2 = 1.5 and inf at 0.75, is refused here and not by a
         traceback of the checks."""
-        used = [(s, v) for s, v in self.runtime if s in folded.free_symbols]
+        free = folded.free_symbols
+        used = [(s, v) for s, v in self.runtime if s in free]
         if not used:
             return
         nominal = np.array([v for _, v in used])
-        for factors in _range_points(len(used)):
-            point = nominal * factors
-            value = value_at(folded, {s: p for (s, _), p in zip(used, point)})
-            at = ", ".join(f"{s} = {p:g}" for (s, _), p in zip(used, point))
-            where = (f"at {at} (the checks sample each runtime parameter at its nominal value times "
-                     f"[{CHECKED_SCALE[0]:g}, {CHECKED_SCALE[1]:g}])")
-            if not math.isfinite(value):
-                raise node.error(f"expression '{shown}' evaluates to {value} {where}",
-                                 "Keep the formula finite over that range.")
-            node.sane(value, f"the value of '{shown}' {where}")
+        points = nominal * _range_points(len(used))
+        values = _values_at(folded, [s for s, _ in used], points)
+        sane = np.isfinite(values) & ((values == 0) | ((np.abs(values) >= MIN_MAGNITUDE) & (np.abs(values) <= MAX_MAGNITUDE)))
+        if sane.all():
+            return
+        bad = int(np.argmin(sane))
+        shown_at = ", ".join(f"{s} = {p:g}" for (s, _), p in list(zip(used, points[bad]))[:8])
+        where = (f"at {shown_at}{', ...' if len(used) > 8 else ''} (the checks sample each runtime parameter at its "
+                 f"nominal value times [{CHECKED_SCALE[0]:g}, {CHECKED_SCALE[1]:g}])")
+        if not math.isfinite(values[bad]):
+            raise node.error(f"expression '{shown}' evaluates to {values[bad]} {where}",
+                             "Keep the formula finite over that range.")
+        node.sane(float(values[bad]), f"the value of '{shown}' {where}")
 
     def number(self, node: Node) -> float:
         """The numeric value of a field, runtime parameters at their defaults."""
@@ -141,6 +146,15 @@ class Scope:
     def at_defaults(self, expr: Expr) -> float:
         """`expr` at the runtime parameters' defaults, in double precision (nan outside the reals)."""
         return value_at(expr, dict(self.runtime))
+
+
+def _values_at(expr: Expr, symbols: list[Symbol], points: np.ndarray) -> np.ndarray:
+    """`expr` at every row of `points` (values of `symbols`) in double precision: converted to CasADi once and
+    evaluated for all rows in one call (a formula over 990 parameters at its 2,000 points: milliseconds)."""
+    import casadi as ca
+    sx = ca.SX.sym("p", len(symbols))
+    function = ca.Function("formula", [sx], [to_casadi(expr, {s: sx[k] for k, s in enumerate(symbols)})])
+    return np.array(function.map(len(points))(points.T)).ravel()
 
 
 def _range_points(count: int) -> np.ndarray:

@@ -19,6 +19,7 @@ Nothing is compiled or loaded here; each file is read within a size limit, as th
 from __future__ import annotations
 
 import json
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -89,9 +90,11 @@ def _entry_problem(entry: Path, models: Path) -> str | None:
 
 
 def _inside(path: Path, directory: Path) -> Path | None:
-    """`path` relative to `directory`, None when it is not below it."""
+    """`path` relative to `directory`, None when it is not below it: its directory resolved, not the file
+    itself (models/bad.yaml, a link to ../docs/bad.yaml, is a changed model file, which `check` then refuses
+    to read through the link; resolving the link made the hook skip it)."""
     try:
-        return path.resolve().relative_to(directory.resolve())
+        return (Path(os.path.abspath(path)).parent.resolve() / path.name).relative_to(directory.resolve())
     except ValueError:
         return None
 

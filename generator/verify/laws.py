@@ -19,7 +19,7 @@ import numpy as np
 
 from ..families.load import LOAD_INPUT
 from ..families.model import BuiltModel
-from ..laws.law import torque_bound
+from ..laws.law import channel_bound
 from ..laws.motor_side import MotorSide, motor_side
 from ..spec.outputs import PARAMS
 from ..spec.sampling import Sampler
@@ -74,7 +74,10 @@ def _expected(model: BuiltModel, side: MotorSide, gains: dict, u_d: np.ndarray, 
             suffix = f"_{c.name}" if k else ""
             u[rows] -= gains[f"kp{suffix}"] * delta[c.position:c.position + c.size]
             u[rows] += -gains[f"kd{suffix}"] * delta[c.rate:c.rate + c.size]
-        bound = torque_bound(model.spec, c.block)
+            if c.link_pd:  # the link PD inside the τ_r reference: −K_P,τ (K_P,q δq + K_D,q δq̇) over its joints
+                joints, n = list(c.joints), model.spec.n
+                u[rows] -= gains[f"kp{suffix}"] * (gains["kp_q"] * delta[joints] + gains["kd_q"] * delta[[n + j for j in joints]])
+        bound = channel_bound(model.spec, c)
         if bound is not None:
             u[rows] = np.clip(u[rows], -np.array(bound), np.array(bound))
     return u
