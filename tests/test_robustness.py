@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 from conftest import ROOT
 from vsagen.cli import main
+from vsagen.errors import UserError
 
 PLANAR = ROOT / "models" / "planar2_elastic.yaml"
 STUDY = ["--uncertainty", "mass=0.1", "--samples", "6", "--seed", "3", "--substeps", "4", "--no-plots"]
@@ -100,6 +101,26 @@ def test_bad_input_is_refused(tmp_path, capsys, model, options, message):
     err = capsys.readouterr().err
     assert message in err and "Traceback" not in err, err
     assert not (tmp_path / "r").exists()
+
+
+def test_a_local_cluster_has_at_most_four_workers_per_core(tmp_path, capsys):
+    """Issue 43 probe (H5): --workers accepted up to 1024 local worker processes (each a Python process).
+    A local cluster gets at most 4 x os.cpu_count(), the message names the bound; a --scheduler's cluster
+    (other machines, the count to wait for) keeps 1024."""
+    import argparse
+    import os
+    from vsagen.tools.robustness import command
+    bound = 4 * (os.cpu_count() or 1)
+    assert main(["robustness", str(PLANAR), "--uncertainty", "mass=0.1", "--workers", str(bound + 1),
+                 "-o", str(tmp_path / "r")]) == 2
+    err = capsys.readouterr().err
+    assert f"option --workers: must be in [1, {bound}] (4 x the {os.cpu_count()} cores here" in err, err
+    assert "Traceback" not in err and not (tmp_path / "r").exists()
+    study = dict(samples=6, batch=None, substeps=None)
+    command._counts(argparse.Namespace(**study, workers=bound, scheduler=None), 100)
+    command._counts(argparse.Namespace(**study, workers=bound + 1, scheduler="tcp://127.0.0.1:8786"), 100)
+    with pytest.raises(UserError, match=r"must be in \[1, 1024\], found 1025"):
+        command._counts(argparse.Namespace(**study, workers=1025, scheduler="tcp://127.0.0.1:8786"), 100)
 
 
 def test_a_listener_that_is_no_scheduler_and_other_schemes_are_refused(tmp_path):

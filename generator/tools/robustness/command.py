@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -37,15 +38,29 @@ from .runs import execute as execute_run
 from .runs import loop_of, tracked
 
 MAX_SAMPLE_STEPS = 2e8  # plants x samples of the experiment: hours of the Panda's loop on two cores
+# worker processes of a local cluster per core (each one a Python process of ~150 MB); a --scheduler's
+# cluster is other machines: MAX_CLUSTER_WORKERS, the number to wait for
+LOCAL_WORKERS_PER_CORE, MAX_CLUSTER_WORKERS = 4, 1024
 OUTPUTS = ("_robustness.json", "_robustness.txt", "_robustness_runs.csv", "_robustness_errors.png",
            "_robustness_worst.png")
 
 
+def max_workers(scheduler: str | None) -> tuple[int, str]:
+    """The most --workers allowed and why: LOCAL_WORKERS_PER_CORE per core of this machine for a local
+    cluster, MAX_CLUSTER_WORKERS for a --scheduler's."""
+    if scheduler is not None:
+        return MAX_CLUSTER_WORKERS, ""
+    cores = os.cpu_count() or 1
+    return LOCAL_WORKERS_PER_CORE * cores, f" ({LOCAL_WORKERS_PER_CORE} x the {cores} cores here, for a local cluster)"
+
+
 def _counts(args, steps: int) -> None:
-    for option, value, low, high in (("--samples", args.samples, 1, MAX_SAMPLES), ("--batch", args.batch, 1, 10_000),
-                                     ("--workers", args.workers, 1, 1024), ("--substeps", args.substeps, 1, MAX_SUBSTEPS)):
+    workers, why = max_workers(args.scheduler)
+    for option, value, low, high, note in (
+            ("--samples", args.samples, 1, MAX_SAMPLES, ""), ("--batch", args.batch, 1, 10_000, ""),
+            ("--workers", args.workers, 1, workers, why), ("--substeps", args.substeps, 1, MAX_SUBSTEPS, "")):
         if value is not None and not low <= value <= high:
-            raise UserError(f"option {option}: must be in [{low}, {high}], found {value}")
+            raise UserError(f"option {option}: must be in [{low}, {high}]{note}, found {value}")
     if args.samples * steps > MAX_SAMPLE_STEPS:
         raise UserError(f"option --samples: {args.samples} plants of {steps} samples each exceed the budget of "
                         f"{MAX_SAMPLE_STEPS:g} samples in all", hint="Fewer plants, or a shorter experiment.")
