@@ -137,3 +137,56 @@ def test_a_compile_beyond_its_budget_is_stopped_with_a_message(monkeypatch, caps
     assert main(["check", str(ROOT / "models" / "planar2_rigid.yaml"), "--samples", "2"]) == 1
     out = capsys.readouterr().out
     assert "planar2_rigid.c (0.1 MB) took longer than its budget of 0 s; stopped" in out, out
+
+
+def _children(pid: int) -> list[int]:
+    """The processes whose parent is `pid` (from /proc/<p>/stat: pid (comm) state ppid ...)."""
+    import os
+    found = []
+    for entry in os.listdir("/proc"):
+        try:
+            with open(f"/proc/{entry}/stat") as stat:
+                fields = stat.read().rpartition(")")[2].split()
+        except (OSError, ValueError):
+            continue
+        if entry.isdigit() and int(fields[1]) == pid:
+            found.append(int(entry))
+    return found
+
+
+def _running(pid: int) -> bool:
+    """Whether `pid` exists and is not a zombie (a killed orphan is reaped by whoever adopts it)."""
+    try:
+        with open(f"/proc/{pid}/stat") as stat:
+            return stat.read().rpartition(")")[2].split()[0] not in ("Z", "X")
+    except OSError:
+        return False
+
+
+def test_an_interrupted_compile_kills_the_compilers_it_started(tmp_path, monkeypatch):
+    """Issue 43 probe (M6): `check` ended by SIGTERM left gcc's cc1 running, orphaned: the interrupt killed
+    the compiler driver only. Each driver now leads a process group of its own, killed as a whole: the
+    interrupt is injected while the driver's cc1 compiles a C file of 0.9 MB (10-20 s of cc1 here)."""
+    import time
+    import vsagen.verify.ccompile as ccompile
+
+    source = tmp_path / "slow.c"
+    source.write_text("double f(double x) {\n  double y = x;\n" + "".join(
+        f"  y = y * 1.0001 + x * {k}.5 / (1.0 + y * y);\n" for k in range(20000)) + "  return y;\n}\n")
+    seen = []
+
+    def interrupted(command, source, output, process):
+        deadline = time.monotonic() + 30
+        while not _children(process.pid) and time.monotonic() < deadline:
+            time.sleep(0.02)
+        seen.extend(_children(process.pid))
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(ccompile, "_finished", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        ccompile.compile_all([(source, "double", tmp_path / "slow.so")])
+    assert seen, "the compiler started no program"
+    deadline = time.monotonic() + 3  # SIGKILL: at once (cc1 left alone would run for seconds more)
+    while any(_running(pid) for pid in seen) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not any(_running(pid) for pid in seen), [open(f"/proc/{p}/cmdline").read() for p in seen if _running(p)]

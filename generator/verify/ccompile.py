@@ -11,6 +11,7 @@ from __future__ import annotations
 import ctypes
 import shutil
 import os
+import signal
 import subprocess
 from dataclasses import dataclass
 from pathlib import Path
@@ -59,20 +60,22 @@ def compile_all(jobs: list[tuple[Path, str, Path]], optimize: str = "-O1") -> li
     """Compile each (source, precision, output) into a shared library, the compilers side by side, each
     within its `compile_budget`; per job the library or why it failed. The compilers' own temporary
     files go beside each output (TMPDIR), so that they leave with its directory even when a compiler is
-    killed midway; an interrupt (Ctrl-C, SIGTERM's exception) kills every compiler before it propagates."""
+    killed midway. Each compiler driver leads a process group of its own, with the programs it runs (gcc's
+    cc1, as, ld): one over its budget, or all on an interrupt (Ctrl-C, SIGTERM's exception), are killed as
+    a group before this returns or the interrupt propagates (killing the driver alone left cc1 running)."""
     started = []
     try:
         for source, precision, output in jobs:
             command = [compiler(), *strict_flags(precision), optimize, "-fPIC", "-shared", str(source), "-o",
                        str(output), "-lm"]
             started.append((command, source, output, subprocess.Popen(
-                command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
                 env=dict(os.environ, TMPDIR=str(Path(output).resolve().parent)))))
         return [_finished(command, source, output, process) for command, source, output, process in started]
     finally:
         for *_, process in started:
-            if process.poll() is None:
-                process.kill()
+            if process.poll() is None:  # not reaped: its pid is still the group's id
+                os.killpg(process.pid, signal.SIGKILL)
                 process.wait()
 
 
