@@ -311,3 +311,28 @@ def test_compare_pairs_that_made_tracebacks(tmp_path, capsys):
         assert not compared["diverged"] and max(compared["position_error_max"]) < 1e-2, (other, compared)
     assert main(["simulate", str(base), "--compare", str(ROOT / "models" / "planar2_elastic_tip.yaml"), *short]) == 2
     assert "tracks the outputs tip" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("change, args, message", [
+    ("  duration: 4.0\n", [], "1 run(s) of 1000000 samples in all would take 3.91e+09 operations"),
+    (None, ["--rate", ",".join(["9000"] * 16), "--duration", "100"], "16 run(s) of 14400000 samples in all"),
+    (None, ["--duration", "200", *[f"--law={law}" for law in ("feedback_linearization", "feedforward_pd",
+                                                              "motor_pd", "lqr", "passivity")]],
+     "5 run(s) of 1000000 samples in all would take 3.49e+09 operations"),
+])
+def test_a_command_beyond_its_work_budget_is_refused_before_it_runs(tmp_path, capsys, change, args, message):
+    """Issue 43 probe (H2): simulate bounded each run's samples only (1e6): `experiment.duration: 1000.0` of
+    planar2_elastic ran ~13 minutes, the Panda's ~55, a sweep of 16 rates of 9000 Hz over 100 s (1.44e7
+    samples) was accepted. The command's runs together are held to 2.5e9 operations (samples x (law +
+    dynamics + 3000)): 794 + 116 + 3000 a sample of planar2_elastic's own law; five laws of 200 s each fit
+    alone, not together. Refused before anything is compiled or written (exit 2)."""
+    path = MODELS["planar2_elastic"]
+    if change:
+        source = path.read_text()
+        assert change in source
+        path = tmp_path / "long.yaml"
+        path.write_text(source.replace(change, "  duration: 1000.0\n", 1))
+    assert main(["simulate", str(path), "-o", str(tmp_path / "out"), "--quiet", "--no-plots", *args]) == 2
+    err = capsys.readouterr().err
+    assert message in err and "beyond the budget of 2.5e+09" in err and "Traceback" not in err, err
+    assert "Shorten the experiment" in err and not (tmp_path / "out").exists()

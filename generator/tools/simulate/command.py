@@ -22,6 +22,7 @@ from ...spec import experiment as experiments
 from ...spec.schema import load_spec, physical_runtime_values
 from ..rest_states import model_experiment
 from .arguments import from_arguments, rates
+from .budget import PlannedRun, planned_run, within_work_budget
 from .controller import committed_note, compile_library
 from ..closed_loop.steps import MAX_SUBSTEPS
 from .c_loop import run_c
@@ -35,9 +36,9 @@ def temporary_workdir() -> tempfile.TemporaryDirectory:
     return tempfile.TemporaryDirectory(prefix="vsagen-simulate-")
 
 
-def _compare(path: str, model, experiment, work: Path, continuous: bool, plant_builder=None):
-    """The run of another model's controller on `model`'s plant (same joints, plant states and inputs),
-    its law chosen as this run's (`_law`)."""
+def _compare_model(path: str, model, experiment, continuous: bool):
+    """Another model whose controller runs on `model`'s plant (same joints, plant states and inputs, and
+    outputs), its law chosen as this run's (`law_model`); refused (UserError) before any run otherwise."""
     other = law_model(build_model(load_spec(Path(path))), experiment.rate, continuous, model.has(CONTINUOUS))
     plant = model.plant or model.function("dynamics")
     own = other.plant or other.function("dynamics")
@@ -50,6 +51,11 @@ def _compare(path: str, model, experiment, work: Path, continuous: bool, plant_b
         raise UserError(f"--compare {path}: {other.spec.name}'s controller tracks the outputs {', '.join(outputs[0])}, "
                         f"the experiment of {model.spec.name} gives references for {', '.join(outputs[1])}",
                         hint="Compare models of the same outputs, or give both the references with --experiment.")
+    return other
+
+
+def _compare(other, model, experiment, work: Path, plant_builder=None):
+    """The run of `other`'s controller (`_compare_model`) on `model`'s plant."""
     directory = work / "compare"
     directory.mkdir()
     return run(other, experiment, compile_library(render(other), directory), plant_model=model,
@@ -170,6 +176,20 @@ def _reported_laws(result, law_runs, laws, output: Path, plots: bool) -> tuple[s
     return "".join(lines), ([write_law_comparison([(laws[0][0], result)] + law_runs, output)] if plots else [])
 
 
+def _planned_runs(args, model, experiment, laws, other) -> list[PlannedRun]:
+    """Every run the command makes (`budget`): each rate of a sweep; else the judged run, the further
+    --law runs, the --compare run (`other`'s law) and the uncompensated run of a load compensation."""
+    if len(rates(args)) > 1:
+        return [planned_run(f"{rate:g} Hz", model, model, experiment, rate) for rate in rates(args)]
+    runs = [planned_run(f"law {name}", model, model, dataclasses.replace(experiment, law=function))
+            for name, function in laws]
+    if other is not None:
+        runs.append(planned_run(f"--compare {other.spec.name}", other, model, experiment))
+    if experiment.compensate_load and experiment.load is not None:
+        runs.append(planned_run("uncompensated", model, model, experiment))
+    return runs
+
+
 def simulate_command(args) -> int:
     """`vsagen simulate`: exit 0 when the run stays finite and meets its bounds after the transient (the
     experiment's `expect`, else `metrics.DEFAULT_BOUNDS`); a compared or uncompensated run, and the laws
@@ -186,6 +206,10 @@ def simulate_command(args) -> int:
             if given:
                 raise UserError(f"--plant c: {option} is not covered by the C loop yet",
                                 hint="Run it on the CVODES plant (leave out --plant c).")
+    other = _compare_model(args.compare, model, experiment, args.continuous) \
+        if args.compare and len(rates(args)) <= 1 else None
+    if args.plant != "c":  # (the C loop holds its RK4 steps to `closed_loop.steps.within_budget`)
+        within_work_budget(spec.name, _planned_runs(args, model, experiment, laws, other))
     if len(rates(args)) > 1:
         return sweep(args, model, experiment, rates(args))
     precision = args.precision or spec.precision
@@ -208,8 +232,7 @@ def simulate_command(args) -> int:
         else:
             result = run(model, experiment, library, progress=_advance(shown, steps), progress_every=0.01,
                          plant_builder=mujoco)
-        other = _compare(args.compare, model, experiment, Path(work), args.continuous, mujoco) \
-            if args.compare else None
+        other = _compare(other, model, experiment, Path(work), mujoco) if other is not None else None
         law_runs = _law_runs(args, model, experiment, library, rendered, mujoco, laws)
         unloaded = experiment.with_options(compensate_load=False)
         plain = (run_c(model, unloaded, library, rendered, substeps=_c_substeps(args)) if args.plant == "c" else
