@@ -15,7 +15,7 @@ import signal
 import sys
 from pathlib import Path
 
-from .errors import UserError
+from .errors import Terminated, UserError, interruption
 from .version import __version__
 
 
@@ -331,14 +331,16 @@ def main(argv: list[str] | None = None) -> int:
 TERMINATED_STATUS, INTERRUPTED_STATUS = 143, 130  # 128 + SIGTERM, 128 + SIGINT
 
 
-class Terminated(KeyboardInterrupt):
-    """SIGTERM, raised where the program is, to unwind as an interrupt does."""
-
-
 def _terminated(signum, frame) -> None:
     """SIGTERM (a CI job cancelled, a timeout) unwinds like Ctrl-C: every `with` block closes, so the
-    temporary directories of a check or a simulation (18 MB for a large model) are removed."""
-    raise Terminated
+    temporary directories of a check or a simulation (18 MB for a large model) are removed. Recorded
+    (`errors.interruption`), as Ctrl-C's is: the plant's integrator swallows what is raised inside it."""
+    raise interruption(Terminated)
+
+
+def _interrupted(signum, frame) -> None:
+    """SIGINT (Ctrl-C): Python's KeyboardInterrupt, recorded as SIGTERM's is."""
+    raise interruption(KeyboardInterrupt)
 
 
 def run() -> None:
@@ -347,6 +349,8 @@ def run() -> None:
     are written and closed and its children reaped by then, and freeing the derivation's SX graphs
     would take 40 ms of the Panda elastic's 0.9 s."""
     signal.signal(signal.SIGTERM, _terminated)
+    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:  # (not where the shell ignores it: `cmd &`)
+        signal.signal(signal.SIGINT, _interrupted)
     try:
         status = main()
     except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM through `_terminated`: temporary directories are gone

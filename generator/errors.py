@@ -1,4 +1,5 @@
-"""User-facing errors: one exception type carrying where in which file what went wrong.
+"""User-facing errors: one exception type carrying where in which file what went wrong; and the
+interruption (SIGTERM, SIGINT) that ends a command, kept for where native code swallowed it.
 
 May import: nothing.
 """
@@ -63,3 +64,27 @@ class UserError(Exception):
             text += ("" if text.endswith((".", "?", "!")) else ".") + f" {self.hint}"
         text = text.replace("\r", "\\r").replace("\n", "\\n")  # one paragraph, whatever the input held
         return printable(text)
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where the program is, to unwind as an interrupt does."""
+
+
+_received: list[type[KeyboardInterrupt]] = []  # the interruption a signal handler raised, until re-raised
+
+
+def interruption(kind: type[KeyboardInterrupt]) -> KeyboardInterrupt:
+    """A `kind` to raise from a signal handler (`cli.run`'s), recorded: native code that calls back into
+    Python catches what the handler raises there and reports a failure instead (CasADi's CVODES: "rhs
+    failed: KeyboardInterrupt"), and `reraise_interruption` raises it again from that failure."""
+    _received.append(kind)
+    return kind()
+
+
+def reraise_interruption() -> None:
+    """Raise again (and forget) the interruption a signal handler raised, if any: called where a native
+    call failed, whose failure may be that interruption swallowed."""
+    if _received:
+        kind = _received[-1]
+        _received.clear()
+        raise kind()

@@ -336,3 +336,68 @@ def test_a_command_beyond_its_work_budget_is_refused_before_it_runs(tmp_path, ca
     err = capsys.readouterr().err
     assert message in err and "beyond the budget of 2.5e+09" in err and "Traceback" not in err, err
     assert "Shorten the experiment" in err and not (tmp_path / "out").exists()
+
+
+def test_an_interrupt_inside_the_integrator_is_not_swallowed():
+    """Issue 43 probe (H3): SIGTERM arriving while CVODES integrates is raised inside it (the CLI's handler
+    runs from CasADi's interrupt check), and CVODES reports "rhs failed: KeyboardInterrupt": the loop took
+    that for a diverged plant. `Plant.advance` raises the recorded interruption again. A long interval
+    of a fast oscillator keeps CVODES busy for seconds; the signal comes after 0.3 s."""
+    import contextlib
+    import os
+    import signal
+    import threading
+
+    import casadi as ca
+    from vsagen import cli, errors
+    from vsagen.tools.simulate.plant import Plant
+
+    x, p = ca.SX.sym("x", 2), ca.SX.sym("p", 1)
+    step = ca.integrator("oscillator", "cvodes", {"x": x, "p": p, "ode": ca.vertcat(x[1], -p * x[0])}, 0.0, 1000.0,
+                         {"abstol": 1e-12, "reltol": 1e-12, "max_num_steps": 10 ** 9})
+    plant = Plant(None, 2, 0, step, 1)
+    saved = signal.signal(signal.SIGTERM, cli._terminated)
+    timer = threading.Timer(0.3, os.kill, (os.getpid(), signal.SIGTERM))
+    try:
+        timer.start()
+        with pytest.raises(errors.Terminated):
+            plant.advance(np.array([1.0, 0.0]), np.zeros(0), np.array([1e6]), np.zeros(0))
+    finally:
+        timer.join()
+        signal.signal(signal.SIGTERM, saved)
+        with contextlib.suppress(KeyboardInterrupt):
+            errors.reraise_interruption()  # (forgets the record: nothing left for later tests' plants)
+
+
+@pytest.mark.parametrize("signum, status", [("SIGTERM", 143), ("SIGINT", 130)])
+def test_a_signalled_simulate_stops_and_writes_nothing(tmp_path, signum, status):
+    """Issue 43 probe (H3), the command: `simulate` signalled in its loop went on (the run 'DIVERGED: plant
+    integration failed', exit 1, the CSV written; a rate sweep ignored repeated SIGTERMs). It now ends
+    with 128 + the signal, its temporary directory removed, no output written. The signal is sent 1 s
+    after the controller is compiled (the library in the temporary directory), in a 300 s run."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    scratch, output = tmp_path / "tmp", tmp_path / "out"
+    scratch.mkdir()
+    child = subprocess.Popen([sys.executable, "-m", "vsagen", "simulate", str(MODELS["planar2_elastic"]),
+                              "--duration", "300", "-o", str(output), "--quiet", "--no-plots"],
+                             env=dict(os.environ, TMPDIR=str(scratch)), stdout=subprocess.DEVNULL,
+                             stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 60
+        while not list(scratch.glob("vsagen-simulate-*/*.so")) and time.monotonic() < deadline \
+                and child.poll() is None:
+            time.sleep(0.05)
+        assert list(scratch.glob("vsagen-simulate-*/*.so")), "no controller compiled"
+        time.sleep(1.0)
+        child.send_signal(getattr(signal, signum))
+        _, err = child.communicate(timeout=30)
+    finally:
+        if child.poll() is None:
+            child.kill()
+            child.wait()
+    assert child.returncode == status and "Traceback" not in err and "DIVERGED" not in err, (child.returncode, err)
+    assert not output.exists() and not any(scratch.iterdir())

@@ -10,7 +10,7 @@ import casadi as ca
 import numpy as np
 
 from ...dynamics.rigid_dynamics import rigid_dynamics
-from ...errors import UserError
+from ...errors import UserError, reraise_interruption
 from ...families import build_model
 from ...families.load import LOAD_INPUT
 from ...families.model import BuiltModel
@@ -59,7 +59,14 @@ class Plant:
         return f"plant by CVODES (tol {self.tolerance:g})"
 
     def advance(self, x: np.ndarray, u: np.ndarray, p: np.ndarray, tau_ext: np.ndarray) -> np.ndarray:
-        out = self.step(x0=x, p=np.concatenate([u, p, tau_ext]))
+        """x at the end of the interval (RuntimeError when CVODES fails). SIGTERM or Ctrl-C arriving while
+        CVODES integrates is raised inside it, which reports "rhs failed: KeyboardInterrupt": that failure
+        is raised again as the interruption (`errors.reraise_interruption`), so that the command unwinds."""
+        try:
+            out = self.step(x0=x, p=np.concatenate([u, p, tau_ext]))
+        except RuntimeError:
+            reraise_interruption()
+            raise
         return np.array(out["xf"]).ravel()
 
 
