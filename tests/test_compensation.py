@@ -37,24 +37,31 @@ COMPENSATED = ("controller", "controller_continuous", "feedforward", "computed_t
 
 
 def compensated(name: str):
+    """The model with control.compensate_load; a rigid arm without its control.laws (a motor-side law of a
+    compensated rigid arm is refused: its inverse dynamics takes no load estimate)."""
     spec = built(ROOT / "models" / f"{name}.yaml").spec
-    return build_model(dataclasses.replace(spec, compensate_load=True))
+    laws = () if spec.family == "rigid" else spec.laws
+    return build_model(dataclasses.replace(spec, compensate_load=True, laws=laws))
 
 
 @pytest.mark.parametrize("name", FAMILIES)
 def test_only_the_compensated_laws_take_the_estimate(name):
     plain, model = built(ROOT / "models" / f"{name}.yaml"), compensated(name)
+    if plain.spec.family == "rigid":  # (compared without its laws: see `compensated`)
+        plain = dataclasses.replace(plain, functions=tuple(g for g in plain.functions if not any(
+            g.name == law.function for law in plain.laws)), laws=())
+    laws = {law.function for law in plain.laws}  # a law on the feedforward takes its load input too
     assert [g.name for g in plain.functions] == [g.name for g in model.functions]
     sampler = Sampler(plain.spec, seed=3, extra=plain.extra_state)
     for before, after in zip(plain.functions, model.functions):
         names = [n for n, _, _ in before.inputs]
-        if before.name in COMPENSATED:
+        if before.name in COMPENSATED or before.name in laws:
             at = len(names) - (1 if names[-1] == "params" else 0)
             assert [n for n, _, _ in after.inputs] == names[:at] + [LOAD_INPUT] + names[at:], after.name
         else:
             assert after.inputs == before.inputs, after.name
         args = arguments(plain, before, sampler)
-        loaded = args[:at] + [np.zeros(plain.spec.n)] + args[at:] if before.name in COMPENSATED else args
+        loaded = args[:at] + [np.zeros(plain.spec.n)] + args[at:] if before.name in set(COMPENSATED) | laws else args
         for a, b in zip(evaluate(before.function, args), evaluate(after.function, loaded)):
             np.testing.assert_allclose(b, a, rtol=1e-13, atol=1e-13, err_msg=after.name)
 
