@@ -2,7 +2,8 @@
 
 - The printed C (scalar locals, in `schedule`'s order) equals the C CasADi's own code generator
   writes for the same Function bit for bit, at seeded inputs in the declared ranges: the schedule
-  reorders operations, it never changes one (both compiled -O1 with -ffp-contract=off).
+  reorders operations, it never changes one (both compiled -O1 with -ffp-contract=off); a composition
+  against CasADi's C of its steps, called in order.
 - The schedule needs no more locals than CasADi's own work array has slots, for every function of
   panda_elastic, besides the outputs' values that the printer holds until the stores at the end
   (the jacobian: 41 with its 42 outputs, against 39), and the controller at most 65 % (495 of 824).
@@ -27,13 +28,14 @@ from vsagen.verify.ccompile import compiler
 SAMPLES = 10
 
 
-def _casadi_library(function: ca.Function, directory) -> ctypes.CDLL:
-    """CasADi's own C of `function`, compiled as the committed library is checked here."""
-    source = directory / f"{function.name()}_casadi.c"
+def _casadi_library(function: ca.Function, directory, tag: str = "") -> ctypes.CDLL:
+    """CasADi's own C of `function`, compiled as the committed library is checked here (`tag` tells apart
+    files of step functions of the same name)."""
+    source = directory / f"{function.name()}{tag}_casadi.c"
     generator = ca.CodeGenerator(source.name, {"with_header": False})
     generator.add(function)
     generator.generate(str(directory) + "/")
-    library = directory / f"lib{function.name()}_casadi.so"
+    library = directory / f"lib{function.name()}{tag}_casadi.so"
     subprocess.run([compiler(), "-O1", "-ffp-contract=off", "-fPIC", "-shared", str(source), "-o", str(library),
                     "-lm"], check=True, capture_output=True)
     return ctypes.CDLL(str(library))
@@ -52,6 +54,26 @@ def _call_casadi(lib: ctypes.CDLL, function: ca.Function, inputs: list[np.ndarra
     return outs
 
 
+class _CasadiOf:
+    """CasADi's own C of a generated function: of its Function, or for a composition (`steps`) of each
+    step's Function, called in order (the printer prints a composition step by step; CasADi may fold
+    across the steps of the inlined graph, (q_d + w/K) - q_d into w/K, which rounds otherwise)."""
+
+    def __init__(self, generated, directory):
+        self.generated = generated
+        functions = [s.function for s in generated.steps] or [generated.function]
+        self.libraries = [_casadi_library(f, directory, f"_{generated.name}_{k}") for k, f in enumerate(functions)]
+
+    def __call__(self, inputs: list[np.ndarray]) -> list[np.ndarray]:
+        generated = self.generated
+        if not generated.steps:
+            return _call_casadi(self.libraries[0], generated.function, inputs)
+        values = dict(zip((name for name, _, _ in generated.inputs), inputs))
+        for step, library in zip(generated.steps, self.libraries):
+            values.update(zip(step.results, _call_casadi(library, step.function, [values[a] for a in step.arguments])))
+        return [values[name] for name, _, _ in generated.outputs]
+
+
 @pytest.mark.parametrize("name, functions", [("planar2_elastic", None), ("panda_elastic", ("alpha", "controller"))])
 def test_scheduled_locals_equal_casadis_own_c_bit_for_bit(tmp_path, name, functions):
     model = built(ROOT / "models" / f"{name}.yaml")
@@ -61,10 +83,10 @@ def test_scheduled_locals_equal_casadis_own_c_bit_for_bit(tmp_path, name, functi
     for generated in model.functions:
         if functions is not None and generated.name not in functions:
             continue
-        theirs = _casadi_library(generated.function, tmp_path)
+        theirs = _CasadiOf(generated, tmp_path)
         for _ in range(SAMPLES):
             inputs = arguments(model, generated, sampler)
-            expected = _call_casadi(theirs, generated.function, inputs)
+            expected = theirs(inputs)
             got = ours.call(generated.name, *inputs)
             for e, g in zip(expected, got):
                 assert np.array_equal(e, np.asarray(g).ravel(order="F")), (generated.name, np.max(np.abs(e - g)))
