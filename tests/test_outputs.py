@@ -172,6 +172,8 @@ def test_a_task_output_on_another_family_builds_checks_and_tracks(base, tmp_path
     text = mutate(text, f"name: {base}\n", "name: tip_model\n")
     text = mutate(text, "  q: [-3.14159, 3.14159]\n", "  q: [[-3.14159, 3.14159], [0.3, 2.8]]\n")
     text = (text[:text.index("experiment:")] if "experiment:" in text else text)
+    # (the base's control.laws are motor-side laws of q, which a model of declared outputs refuses)
+    text = "".join(line for line in text.splitlines(keepends=True) if not line.startswith("  laws: "))
     text += "outputs:\n" + TIP_LINE + "experiment:\n  duration: 2.0\n" + EXPERIMENTS[base]
     path = tmp_path / "tip_model.yaml"
     path.write_text(text, encoding="utf-8")
