@@ -385,7 +385,9 @@ def test_a_signalled_simulate_stops_and_writes_nothing(tmp_path, signum, status)
     child = subprocess.Popen([sys.executable, "-m", "vsagen", "simulate", str(MODELS["planar2_elastic"]),
                               "--duration", "300", "-o", str(output), "--quiet", "--no-plots"],
                              env=dict(os.environ, TMPDIR=str(scratch)), stdout=subprocess.DEVNULL,
-                             stderr=subprocess.PIPE, text=True)
+                             stderr=subprocess.PIPE, text=True,
+                             # a background job inherits SIGINT ignored, which the CLI then leaves ignored
+                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         deadline = time.monotonic() + 60
         while not list(scratch.glob("vsagen-simulate-*/*.so")) and time.monotonic() < deadline \

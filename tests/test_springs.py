@@ -37,8 +37,9 @@ def _largest_difference(linear, cubic) -> float:
     sampler = Sampler(linear.spec, seed=7)
     worst = 0.0
     # the cubic spring's feedforward inverts τ_s: its τ_d is not affine in m2, and has no regressor
-    missing = {g.name for g in linear.functions if not cubic.has(g.name)}
-    assert missing <= {"feedforward_regressor"}, missing
+    laws = {law.function for law in linear.laws}  # planar2_elastic's control.laws, which the cubic model leaves out
+    missing = {g.name for g in linear.functions if not cubic.has(g.name)} | laws
+    assert missing - laws <= {"feedforward_regressor"}, missing
     for generated in linear.functions:
         if generated.name in missing:
             continue
