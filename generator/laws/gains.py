@@ -52,7 +52,7 @@ def _rest_values(model: BuiltModel, side: MotorSide) -> dict[str, np.ndarray]:
     """The jets at rest at `design_configuration`, a stiffness at its range's centre."""
     spec = model.spec
     centre = Sampler(spec, 0, at="centre")
-    sizes = {argument: rows for argument, (_, rows, _) in zip(side.arguments, side.reference.inputs)}
+    sizes = side.sizes
     values = {name: np.zeros(sizes.get(name, spec.n)) for name in side.jets}
     for name in side.rest_jets:  # (Sampler.value: a mixed arm's k_d over its vsa joints)
         values[name] = design_configuration(spec) if name == "q_d" else centre.value(name, sizes[name])
@@ -114,14 +114,18 @@ def two_mass(model: BuiltModel, side: MotorSide) -> list[TwoMass]:
     return out
 
 
+def tracking_magnitude(model: BuiltModel) -> float:
+    """The tracking poles' magnitude of the fastest joint, max_i P_0,i^(1/r) (rad/s)."""
+    coefficients = model.spec.gains.coefficients
+    return max(abs(c) for c in coefficients[0]) ** (1 / len(coefficients))
+
+
 def default_omega(model: BuiltModel) -> tuple[float, str]:
     """The first channel's default natural frequency ω (rad/s) and the rule that gave it."""
     rate = model.spec.control_rate
     if rate is not None:
         return 2 * math.pi * rate / RATE_SAMPLES, f"omega = 2 pi f_rate / {RATE_SAMPLES} at {rate:g} Hz"
-    coefficients = model.spec.gains.coefficients
-    fastest = max(abs(c) for c in coefficients[0]) ** (1 / len(coefficients))
-    return CONTINUOUS_FACTOR * fastest, f"omega = {CONTINUOUS_FACTOR:g} x the tracking poles' magnitude"
+    return CONTINUOUS_FACTOR * tracking_magnitude(model), f"omega = {CONTINUOUS_FACTOR:g} x the tracking poles' magnitude"
 
 
 def _stiff_joint(model: BuiltModel, name: str, joint: TwoMass, given: dict) -> tuple[list, list]:

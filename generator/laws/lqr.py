@@ -21,11 +21,9 @@ import casadi as ca
 import numpy as np
 
 from ..errors import UserError
-from ..families.load import LOAD_INPUT
 from ..families.model import BuiltModel, GeneratedFunction, Step, compose
 from ..spec.laws import LawDeclaration
-from ..spec.outputs import PARAMS
-from .gains import linearization
+from .gains import linearization, tracking_magnitude
 from .law import channel_bound, saturated
 from .motor_side import MotorSide
 from .pd import reference_guards
@@ -41,9 +39,7 @@ def _period(model: BuiltModel) -> float:
     rate = model.spec.control_rate
     if rate is not None:
         return 1.0 / rate
-    coefficients = model.spec.gains.coefficients
-    fastest = max(abs(c) for c in coefficients[0]) ** (1 / len(coefficients))
-    return 2 * math.pi / (20 * fastest)
+    return 2 * math.pi / (20 * tracking_magnitude(model))
 
 
 def lqr_gain(model: BuiltModel, side: MotorSide, declared: LawDeclaration) -> tuple[np.ndarray, dict]:
@@ -71,10 +67,7 @@ def lqr_gain(model: BuiltModel, side: MotorSide, declared: LawDeclaration) -> tu
 def lqr_law(model: BuiltModel, side: MotorSide, k: np.ndarray) -> GeneratedFunction:
     """`controller_lqr`: x, the jets, the load estimate where the model compensates one, params."""
     n = model.spec.n
-    sizes = {argument: rows for argument, (_, rows, _) in zip(side.arguments, side.reference.inputs)}
-    extra = ((LOAD_INPUT,) if side.load else ()) + ((PARAMS,) if PARAMS in side.arguments else ())
-    x = ca.SX.sym("x", k.shape[1])
-    inputs = [("x", x)] + [(name, ca.SX.sym(name, sizes[name])) for name in side.jets + extra]
+    inputs = side.law_inputs(ca.SX.sym("x", k.shape[1]), side.jets)
     term_x, q_d, dq_d = ca.SX.sym("x", k.shape[1]), ca.SX.sym("q_d", n), ca.SX.sym("dq_d", n)
     x_d, u_d, term_inputs = ca.SX.zeros(k.shape[1]), ca.SX.zeros(side.nu), [term_x, q_d, dq_d]
     x_d[:n], x_d[n:2 * n] = q_d, dq_d

@@ -17,6 +17,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import casadi as ca
+
 from ..families.load import LOAD_INPUT
 from ..families.model import BuiltModel, GeneratedFunction
 from ..spec.outputs import PARAMS
@@ -72,6 +74,16 @@ class MotorSide:
     results: tuple[str, ...]
     input_name: str
     nu: int
+
+    @property
+    def sizes(self) -> dict[str, int]:
+        """Rows of each value the reference is called with, by the name the law gives it."""
+        return {argument: rows for argument, (_, rows, _) in zip(self.arguments, self.reference.inputs)}
+
+    def law_inputs(self, x: ca.SX, jets: tuple[str, ...]) -> list[tuple[str, ca.SX]]:
+        """A law's inputs: x, the jets `jets`, the load estimate where the reference takes one, params."""
+        extra = ((LOAD_INPUT,) if self.load else ()) + ((PARAMS,) if PARAMS in self.arguments else ())
+        return [("x", x)] + [(name, ca.SX.sym(name, self.sizes[name])) for name in jets + extra]
 
 
 def _blocks(model: BuiltModel, key: str) -> dict[str, tuple[int, int]]:

@@ -24,7 +24,6 @@ import casadi as ca
 import numpy as np
 
 from ..errors import UserError
-from ..families.load import LOAD_INPUT
 from ..families.model import BuiltModel, GeneratedFunction, Step, compose
 from ..spec.laws import LawDeclaration
 from ..spec.outputs import PARAMS
@@ -107,10 +106,8 @@ def _torques(model: BuiltModel, x: ca.SX, p: list) -> tuple[ca.SX, ca.SX]:
 def passivity_law(model: BuiltModel, side: MotorSide, gains: dict) -> GeneratedFunction:
     """`controller_passivity`: x, the jets, the load estimate where the model compensates one, params."""
     n = model.spec.n
-    sizes = {argument: rows for argument, (_, rows, _) in zip(side.arguments, side.reference.inputs)}
-    extra = ((LOAD_INPUT,) if side.load else ()) + ((PARAMS,) if PARAMS in side.arguments else ())
-    x = ca.SX.sym("x", 4 * n)
-    inputs = [("x", x)] + [(name, ca.SX.sym(name, sizes[name])) for name in side.jets + extra]
+    sizes = side.sizes
+    inputs = side.law_inputs(ca.SX.sym("x", 4 * n), side.jets)
     c = side.channels[0]
     term_x, q_d, dq_d, theta_d, dtheta_d, tau_d = (ca.SX.sym(name, 4 * n if name == "x" else n)
                                                   for name in ("x", "q_d", "dq_d", "theta_d", "dtheta_d", "tau_d"))

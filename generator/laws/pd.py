@@ -17,9 +17,7 @@ from __future__ import annotations
 
 import casadi as ca
 
-from ..families.load import LOAD_INPUT
 from ..families.model import BuiltModel, GeneratedFunction, Step, compose
-from ..spec.outputs import PARAMS
 from .law import channel_bound, saturated
 from .motor_side import MotorSide
 
@@ -77,11 +75,9 @@ def pd_law(model: BuiltModel, side: MotorSide, law: str, gains: dict) -> Generat
     """`controller_<law>` for feedforward_pd or motor_pd: its inputs are x, the jets (motor_pd: the set
     point's order-0 jets only), the load estimate where the model compensates one, and params."""
     reference = side.reference
-    sizes = {argument: rows for argument, (_, rows, _) in zip(side.arguments, reference.inputs)}
+    sizes = side.sizes
     jets = side.jets if law == "feedforward_pd" else side.rest_jets
-    extra = ((LOAD_INPUT,) if side.load else ()) + ((PARAMS,) if PARAMS in side.arguments else ())
-    x = ca.SX.sym("x", model.function("dynamics").size1_in(0))
-    inputs = [("x", x)] + [(name, ca.SX.sym(name, sizes[name])) for name in jets + extra]
+    inputs = side.law_inputs(ca.SX.sym("x", model.function("dynamics").size1_in(0)), jets)
     steps, rest = [], {}
     if law == "motor_pd":  # the feedforward at rest at the set point: every higher jet zero
         higher = tuple(name for name in side.jets if name not in side.rest_jets)

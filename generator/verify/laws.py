@@ -31,7 +31,7 @@ from .results import measured, relative_error, worst
 def _point(model: BuiltModel, side: MotorSide, sampler: Sampler, regulation: bool, call) -> tuple:
     """Sampled jets (at rest for a regulator; with the load estimate where the law takes one), p, and the
     reference state x_d with its nominal input u_d."""
-    sizes = {argument: rows for argument, (_, rows, _) in zip(side.arguments, side.reference.inputs)}
+    sizes = side.sizes
     values = {name: sampler.value(name, size) for name, size in sizes.items() if name != PARAMS}
     if regulation:
         values |= {name: np.zeros(sizes[name]) for name in side.jets if name not in side.rest_jets}
