@@ -130,13 +130,17 @@ elastic:
   stiffness: [6000.0, 6000.0, 5000.0, 5000.0, 2500.0, 2500.0, 2500.0]
   motor_inertia: [0.4, 0.4, 0.3, 0.3, 0.1, 0.1, 0.1]
   motor_damping: 0.2
+# how far the real robot may be from this model (vsagen robustness' default plants; robust_fl's rho)
+uncertainty: {mass: 0.2, stiffness: 0.1, motor_inertia: 0.1}
 control:
   # closed-loop poles of the tracking error: e^(4) + P3 e^(3) + ... + P0 e = 0, per joint
   tracking: {poles: [-20, -20, -20, -20]}
   # laws beside feedback linearization (controller_<law>): the feedforward with a motor-side PD, the PD
-  # with gravity compensation, the LQ state feedback, and torque feedback with motor PD (passivity);
+  # with gravity compensation, the LQ state feedback, torque feedback with motor PD (passivity),
+  # Spong's composite control (the rigid computed torque with a fast damping of the spring), and feedback
+  # linearization with a Lyapunov term robust to the uncertainty section (robust_fl);
   # their gains derived from the model (vsagen info)
-  laws: [feedback_linearization, feedforward_pd, motor_pd, lqr, passivity]
+  laws: [feedback_linearization, feedforward_pd, motor_pd, lqr, passivity, composite, robust_fl]
   rate: 1000                     # Hz, the firmware's loop: `controller` is the sampled-data law for it
 # `vsagen simulate` default: from the ready pose, every joint moves 0.2 rad rest-to-rest, at 1 kHz,
 # with the sampled-data controller: 1.2e-4 rad after the transient; controller_continuous

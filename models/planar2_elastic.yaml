@@ -37,12 +37,16 @@ elastic:
   stiffness: [800.0, 500.0]      # N m/rad
   motor_inertia: [0.05, 0.03]    # kg m^2, reflected through the gear
   motor_damping: [0.05, 0.05]    # N m s/rad
+# how far the real robot may be from this model (vsagen robustness' default plants; robust_fl's rho)
+uncertainty: {mass: 0.2, stiffness: 0.1, motor_inertia: 0.1}
 control:
   tracking: {poles: [-25, -25, [-20, 15]]}
   # laws beside feedback linearization (controller_<law>): the feedforward with a motor-side PD, the PD
-  # with gravity compensation, the LQ state feedback, and torque feedback with motor PD (passivity);
+  # with gravity compensation, the LQ state feedback, torque feedback with motor PD (passivity),
+  # Spong's composite control (the rigid computed torque with a fast damping of the spring), and feedback
+  # linearization with a Lyapunov term robust to the uncertainty section (robust_fl);
   # their gains derived from the model (vsagen info)
-  laws: [feedback_linearization, feedforward_pd, motor_pd, lqr, passivity]
+  laws: [feedback_linearization, feedforward_pd, motor_pd, lqr, passivity, composite, robust_fl]
 # `vsagen simulate` default: rest-to-rest moves and a faded-in sine, from an initial error, at 1 kHz.
 experiment:
   duration: 4.0

@@ -125,9 +125,10 @@ control:
   # closed-loop poles of the tracking error: e^(4) + P3 e^(3) + ... + P0 e = 0, per joint
   tracking: {poles: [-20, -20, -20, -20]}
   # laws beside feedback linearization (controller_<law>): the feedforward with a motor-side PD, the PD
-  # with gravity compensation, the LQ state feedback, and torque feedback with motor PD (passivity);
+  # with gravity compensation, the LQ state feedback, torque feedback with motor PD (passivity) and
+  # Spong's composite control (the rigid computed torque with a fast damping of the spring);
   # their gains derived from the model (vsagen info)
-  laws: [feedback_linearization, feedforward_pd, motor_pd, lqr, passivity]
+  laws: [feedback_linearization, feedforward_pd, motor_pd, lqr, passivity, composite]
   rate: 1000                     # Hz, the firmware's loop: `controller` is the sampled-data law for it
 # `vsagen simulate` default: from a working pose, every joint moves 0.2 rad rest-to-rest, at 1 kHz.
 experiment:

@@ -19,20 +19,23 @@ from ..spec.laws import LawDeclaration
 from ..spec.schema import ModelSpec
 from .gains import pd_gains
 from .law import Law
-from . import passivity
+from . import composite, passivity, robust_fl
 from .lqr import SCALES, lqr_gain, lqr_law
 from .motor_side import motor_side
 from .pd import pd_law
 
-KINDS = {"feedforward_pd": "tracking", "motor_pd": "regulation", "lqr": "tracking", "passivity": "tracking"}
+KINDS = {"feedforward_pd": "tracking", "motor_pd": "regulation", "lqr": "tracking", "passivity": "tracking",
+         "composite": "tracking", "robust_fl": "tracking"}
+# the laws of a linearizing family's own functions (psi, decoupling, controller), not of a motor side
+LINEARIZING = ("robust_fl",)
 
 
 def _uses(law: str, side) -> tuple[str, ...]:
     """What the law is built from: its reference function's outputs and the state's channels."""
     at = " at rest" if law == "motor_pd" else ""
     references = ", ".join(name for c in side.channels for name in (c.reference, c.reference_rate, c.nominal))
-    return (f"{side.reference.name}{at}: {references}", "x: " + ", ".join(
-        f"{c.name}, d{c.name}" for c in side.channels))
+    state = "q, dq, dtheta" if law == "composite" else ", ".join(f"{c.name}, d{c.name}" for c in side.channels)
+    return f"{side.reference.name}{at}: {references}", f"x: {state}"
 
 
 def _pd(model: BuiltModel, side, declared: LawDeclaration) -> tuple:
@@ -49,17 +52,40 @@ def _lqr(model: BuiltModel, side, declared: LawDeclaration) -> tuple:
     return lqr_law(model, side, k), gains, rules
 
 
-def _passivity(model: BuiltModel, side, declared: LawDeclaration) -> tuple:
-    why = passivity.applies(model, side)
-    if why:
-        raise UserError(f"the law passivity does not apply to {model.spec.name}: {why}", declared.location,
-                        "Leave it out of control.laws.")
-    gains, rules = passivity.passivity_gains(model, side, declared)
-    return passivity.passivity_law(model, side, dict(gains)), gains, rules
+def _applicable(module, gains_of, law_of):
+    """A law with a rule of where it applies (`module.applies`), its gains and its function."""
+    def build(model: BuiltModel, side, declared: LawDeclaration) -> tuple:
+        why = module.applies(model, side)
+        if why:
+            raise UserError(f"the law {declared.name} does not apply to {model.spec.name}: {why}", declared.location,
+                            "Leave it out of control.laws.")
+        gains, rules = gains_of(model, side, declared)
+        return law_of(model, side, dict(gains)), gains, rules
+    return build
 
 
 # each law: (model, its motor side, the declaration) -> (the generated function, its gains, their rules)
-BUILDERS = {"feedforward_pd": _pd, "motor_pd": _pd, "lqr": _lqr, "passivity": _passivity}
+BUILDERS = {"feedforward_pd": _pd, "motor_pd": _pd, "lqr": _lqr,
+            "passivity": _applicable(passivity, passivity.passivity_gains, passivity.passivity_law),
+            "composite": _applicable(composite, composite.composite_gains, composite.composite_law)}
+
+
+def _robust_fl(model: BuiltModel, declared: LawDeclaration) -> tuple:
+    why = robust_fl.applies(model)
+    if why:
+        raise UserError(f"the law robust_fl does not apply to {model.spec.name}: {why}", declared.location,
+                        "Leave it out of control.laws.")
+    gains, rules = robust_fl.robust_gains(model, declared)
+    uses = ("controller: u0", "psi: z", "decoupling: Q")
+    return robust_fl.robust_fl_law(model, dict(gains)), gains, rules, uses
+
+
+def _motor_side_law(model: BuiltModel, declared: LawDeclaration) -> tuple:
+    side = motor_side(model)
+    if isinstance(side, str):
+        raise UserError(f"the law {declared.name} does not apply to {model.spec.name}: {side}", declared.location,
+                        "Leave it out of control.laws.")
+    return BUILDERS[declared.name](model, side, declared) + (_uses(declared.name, side),)
 
 
 def with_laws(model: BuiltModel) -> BuiltModel:
@@ -68,14 +94,10 @@ def with_laws(model: BuiltModel) -> BuiltModel:
         return model
     functions, laws = [], []
     for declared in model.spec.laws:
-        side = motor_side(model)
-        if isinstance(side, str):
-            raise UserError(f"the law {declared.name} does not apply to {model.spec.name}: {side}", declared.location,
-                            "Leave it out of control.laws.")
-        function, gains, rules = BUILDERS[declared.name](model, side, declared)
+        build = _robust_fl if declared.name in LINEARIZING else _motor_side_law
+        function, gains, rules, uses = build(model, declared)
         functions.append(function)
-        laws.append(Law(declared.name, functions[-1].name, KINDS[declared.name], _uses(declared.name, side), gains,
-                        rules))
+        laws.append(Law(declared.name, function.name, KINDS[declared.name], uses, gains, rules))
     check_finite(dataclasses.replace(model, functions=tuple(functions)))
     return dataclasses.replace(model, functions=model.functions + tuple(functions), laws=tuple(laws))
 

@@ -31,7 +31,8 @@ OWN_LAW = {"rigid": "computed_torque", "elastic": "feedback_linearization", "vsa
 # _k, _s: a vsa's k, an antagonistic s; _tau_r, _q: a mixed arm's rigid joints (their torque servo, their link PD)
 PD_GAINS = ("kp", "kd", "omega", "zeta", "kp_k", "kd_k", "kp_s", "kd_s", "kp_tau_r", "kd_tau_r", "kp_q", "kd_q")
 LQR_SCALES = ("q_scale", "dq_scale", "motor_scale", "dmotor_scale", "u_scale")  # Bryson's x̄, ū
-EXTRA_LAWS = {"feedforward_pd": PD_GAINS, "motor_pd": PD_GAINS, "lqr": LQR_SCALES, "passivity": ("kp", "kd", "kt", "ks")}
+EXTRA_LAWS = {"feedforward_pd": PD_GAINS, "motor_pd": PD_GAINS, "lqr": LQR_SCALES, "passivity": ("kp", "kd", "kt", "ks"),
+              "composite": ("kp", "kd", "kv"), "robust_fl": ("rho", "epsilon")}
 MAX_GAIN = 1e9  # a gain beyond this is a unit error (N m/rad): the Panda's springs are 6e3
 MAX_OMEGA = 1e5  # rad/s: a motor loop faster than 16 kHz cannot be sampled by any firmware rate vsagen takes
 
@@ -66,8 +67,21 @@ def _signed(node: Node, n: int, key: str) -> tuple[float, ...]:
     return values
 
 
+def _per_block(node: Node, key: str) -> tuple[float, ...]:
+    """robust_fl's rho (≥ 0; 0 is the feedback-linearization law) and epsilon (> 0): one number, or one per
+    output block (q; k or sigma), whose count the laws stage checks."""
+    values = tuple(item.number() for item in node.sequence()) if node.is_sequence() else (node.number(),)
+    low_ok = (lambda v: v >= 0) if key == "rho" else (lambda v: v > 0)
+    if not values or any(not (low_ok(v) and v <= MAX_GAIN) for v in values):
+        sign = "at least 0" if key == "rho" else "positive"
+        raise node.error(f"{key} must be {sign} and at most {MAX_GAIN:g} for every output block, found {list(values)}")
+    return values
+
+
 def _gains(law: str, node: Node, n: int) -> tuple[tuple[str, tuple[float, ...]], ...]:
     fields = node.mapping(EXTRA_LAWS[law])
+    if law == "robust_fl":
+        return tuple((key, _per_block(item, key)) for key, item in fields.items())
     if ("kp" in fields or "kd" in fields) and ("omega" in fields or "zeta" in fields):  # (PD laws)
         raise node.error(f"give {law}'s kp and kd, or its omega and zeta, not both")
     bounds = {"omega": MAX_OMEGA, "zeta": 10.0}
