@@ -20,7 +20,7 @@ from vsagen.verify.laws import laws as law_checks
 PLANAR = ROOT / "models" / "planar2_elastic.yaml"
 RIGID = ROOT / "models" / "planar2_rigid.yaml"
 ELASTIC_TEXT = PLANAR.read_text(encoding="utf-8")
-LAWS_LINE = "  laws: [feedback_linearization, feedforward_pd, motor_pd, lqr, passivity]"
+LAWS_LINE = "  laws: [feedback_linearization, feedforward_pd, motor_pd, lqr, passivity, composite, robust_fl]"
 
 
 def _law(model, name: str) -> Law:
@@ -75,7 +75,7 @@ def test_the_law_checks_pass_and_catch_a_wrong_gain(tmp_path):
     model = built(PLANAR)
     library = compile_library(render(model), tmp_path)
     results = law_checks(library, model, Sampler(model.spec, 0), 6)
-    assert len(results) == 5 and all(r.passed for r in results), results
+    assert len(results) == 8 and all(r.passed for r in results), results
     law = _law(model, "feedforward_pd")
     wrong = dataclasses.replace(law, gains=(("kp", tuple(1.01 * v for v in dict(law.gains)["kp"])),
                                             ("kd", dict(law.gains)["kd"])))
@@ -228,7 +228,7 @@ def test_margins_of_motor_pd_cover_tomei_range():
     (LAWS_LINE.replace("feedforward_pd", "sliding_mode"), "laws: [", "unknown law 'sliding_mode'"),
     (LAWS_LINE.replace("motor_pd", "feedforward_pd"), "laws: [", "the law 'feedforward_pd' is declared twice"),
     ("  laws: [feedforward_pd, feedback_linearization]", "laws: [", "the first law must be the family's own"),
-    (LAWS_LINE + "\n  gains: {composite: {kp: 1}}", "composite:", "unknown key 'composite'"),
+    (LAWS_LINE + "\n  gains: {sliding_mode: {kp: 1}}", "sliding_mode:", "unknown key 'sliding_mode'"),
     (LAWS_LINE + "\n  gains: {passivity: {kt: -1}}", "kt: -1", "kt must be in (-1, 1e+09]"),
     (LAWS_LINE + "\n  gains: {lqr: {kp: 1}}", "kp: 1}", "unknown key 'kp'"),
     (LAWS_LINE + "\n  gains: {motor_pd: {kp: 1, omega: 3}}", "{kp: 1, omega", "kp and kd, or its omega and zeta"),
@@ -257,16 +257,17 @@ def test_robustness_runs_every_law(tmp_path):
     """robustness --law all on planar2_elastic: one entry per law, in the model's order, the runs CSV one row
     per law and sample; the motor-side laws stay stable on every plant of ±20 % mass (FL does not)."""
     from vsagen.cli import main
-    rc = main(["robustness", str(PLANAR), "--uncertainty", "mass=0.2,stiffness=0.1", "--samples", "6", "--workers",
-               "1", "--no-margins", "--no-plots", "-o", str(tmp_path / "r"), "--json"])
+    rc = main(["robustness", str(PLANAR), "--uncertainty", "mass=0.2,stiffness=0.1,motor_inertia=0", "--samples", "6",
+               "--workers", "1", "--no-margins", "--no-plots", "-o", str(tmp_path / "r"), "--json"])
     summary = json.loads((tmp_path / "r" / "planar2_elastic_robustness.json").read_text())
-    assert list(summary["laws"]) == ["feedback_linearization", "feedforward_pd", "motor_pd", "lqr", "passivity"]
+    assert list(summary["laws"]) == ["feedback_linearization", "feedforward_pd", "motor_pd", "lqr", "passivity",
+                                     "composite", "robust_fl"]
     assert rc == 1 and summary["laws"]["feedback_linearization"]["stable_fraction"] < 1
-    for law in ("feedforward_pd", "motor_pd", "lqr", "passivity"):
+    for law in ("feedforward_pd", "motor_pd", "lqr", "passivity", "composite"):
         assert summary["laws"][law]["stable_fraction"] == 1.0
         assert summary["laws"][law]["position_error"]["max"] < 0.05
     rows = np.loadtxt(tmp_path / "r" / "planar2_elastic_robustness_runs.csv", delimiter=",", skiprows=1)
-    assert sorted(set(rows[:, 0])) == [0.0, 1.0, 2.0, 3.0, 4.0] and len(rows) == 30
+    assert sorted(set(rows[:, 0])) == [0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0] and len(rows) == 42
 
 
 def test_simulate_several_laws(tmp_path, capsys):
@@ -288,8 +289,8 @@ def test_simulate_several_laws(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("argv, message", [
-    (["--law", "composite"], "has no law 'composite'; it has feedback_linearization, feedforward_pd, motor_pd, lqr, "
-                             "passivity"),
+    (["--law", "sliding_mode"], "has no law 'sliding_mode'; it has feedback_linearization, feedforward_pd, motor_pd, "
+                                "lqr, passivity, composite, robust_fl"),
     (["--law", "motor_pd", "--law", "motor_pd"], "motor_pd is given twice"),
     (["--law", "motor_pd", "--rate", "500,1000"], "not with --adaptive, --compare or a rate sweep"),
 ])

@@ -22,7 +22,9 @@ from vsagen.spec.uncertainty import Uncertainty, applicable, merge_uncertainty, 
 from vsagen.tools.simulate.plant import scaled_spec
 
 MODELS = ROOT / "models"
-ELASTIC = (MODELS / "planar2_elastic.yaml").read_text(encoding="utf-8")
+# planar2_elastic without its own uncertainty section (and robust_fl, whose rho comes from it): the tests add theirs
+ELASTIC = mutate(mutate((MODELS / "planar2_elastic.yaml").read_text(encoding="utf-8"),
+                        "uncertainty: {mass: 0.2, stiffness: 0.1, motor_inertia: 0.1}\n", ""), ", robust_fl]", "]")
 CLOSED = (MODELS / "planar2_closed_form.yaml").read_text(encoding="utf-8")
 FRICTION = mutate(ELASTIC, "  motor_damping: [0.05, 0.05]    # N m s/rad",
                   "  motor_damping: [0.05, 0.05]\n  motor_friction: 0.3*tanh(dtheta/0.01)")
@@ -122,8 +124,10 @@ def test_manifest_records_the_section(tmp_path):
     manifest = json.loads(render(build_model(spec_of(tmp_path, with_section(ELASTIC, SECTION)))).as_dict()[
         "manifest.json"])
     assert manifest["uncertainty"] == {"mass": 0.2, "stiffness": 0.1, "params": {"m2": [1.2, 1.8]}}
-    shipped = json.loads((ROOT / "generated" / "planar2_elastic" / "manifest.json").read_text(encoding="utf-8"))
-    assert "uncertainty" not in shipped  # only when declared: shipped models' files unchanged
+    declared = json.loads((ROOT / "generated" / "planar2_elastic" / "manifest.json").read_text(encoding="utf-8"))
+    assert declared["uncertainty"] == {"mass": 0.2, "stiffness": 0.1, "motor_inertia": 0.1}
+    undeclared = json.loads((ROOT / "generated" / "planar2_rigid" / "manifest.json").read_text(encoding="utf-8"))
+    assert "uncertainty" not in undeclared  # only when declared
 
 
 # --- the plant parameter map -----------------------------------------------------------------------

@@ -548,6 +548,54 @@ const char* panda_elastic_controller_passivity_name_out(panda_elastic_int i);
 const panda_elastic_int* panda_elastic_controller_passivity_sparsity_in(panda_elastic_int i);
 const panda_elastic_int* panda_elastic_controller_passivity_sparsity_out(panda_elastic_int i);
 
+/* controller_composite: u = sat((M(q) + B) a + N(q, dq) + Dm dq + f(dq) + K_v ((dtheta_d - dq_d) - (dtheta - dq))), a = ddq_d + K_D (dq_d - dq) + K_P (q_d - q)
+ * inputs: x[28], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7]
+ * outputs: tau[7]
+ * operations: 3106
+ * work: PANDA_ELASTIC_CONTROLLER_COMPOSITE_SZ_WORK = 14 reals (112 bytes, flat); calls panda_elastic_feedforward_body, panda_elastic_controller_composite_step1_body, the values between them in w
+ * stack: at most PANDA_ELASTIC_CONTROLLER_COMPOSITE_STACK_BOUND = 5592 bytes for the flat call, excluding libm
+ * float: relative error 2.6e-07, 6.6 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ */
+#define PANDA_ELASTIC_CONTROLLER_COMPOSITE_SZ_ARG 6
+#define PANDA_ELASTIC_CONTROLLER_COMPOSITE_SZ_RES 1
+#define PANDA_ELASTIC_CONTROLLER_COMPOSITE_SZ_IW 0
+#define PANDA_ELASTIC_CONTROLLER_COMPOSITE_SZ_W 7
+#define PANDA_ELASTIC_CONTROLLER_COMPOSITE_SZ_WORK 14
+#define PANDA_ELASTIC_CONTROLLER_COMPOSITE_STACK_BOUND 5592
+int panda_elastic_controller_composite(const panda_elastic_real** arg, panda_elastic_real** res, panda_elastic_int* iw, panda_elastic_real* w, int mem);
+int panda_elastic_controller_composite_flat(const panda_elastic_real x[28], const panda_elastic_real q_d[7], const panda_elastic_real dq_d[7], const panda_elastic_real ddq_d[7], const panda_elastic_real q3_d[7], const panda_elastic_real q4_d[7], panda_elastic_real tau[7], panda_elastic_real work[PANDA_ELASTIC_CONTROLLER_COMPOSITE_SZ_WORK]);
+int panda_elastic_controller_composite_work(panda_elastic_int* sz_arg, panda_elastic_int* sz_res, panda_elastic_int* sz_iw, panda_elastic_int* sz_w);
+panda_elastic_int panda_elastic_controller_composite_n_in(void);
+panda_elastic_int panda_elastic_controller_composite_n_out(void);
+const char* panda_elastic_controller_composite_name_in(panda_elastic_int i);
+const char* panda_elastic_controller_composite_name_out(panda_elastic_int i);
+const panda_elastic_int* panda_elastic_controller_composite_sparsity_in(panda_elastic_int i);
+const panda_elastic_int* panda_elastic_controller_composite_sparsity_out(panda_elastic_int i);
+
+/* controller_robust_fl: u = sat(controller(x, J) + Q(x)^-1 da), da_o = -rho_o w_o / max(|w_o|, eps_o), w_t = B^T P_t e_t, e_t = Psi(x) - J, A_t^T P_t + P_t A_t = -I
+ * inputs: x[28], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7]
+ * outputs: tau[7]
+ * operations: 10991
+ * work: PANDA_ELASTIC_CONTROLLER_ROBUST_FL_SZ_WORK = 139 reals (1112 bytes, flat); calls panda_elastic_state_terms_body, panda_elastic_controller_continuous_tail_body, panda_elastic_psi_body, panda_elastic_alpha_decoupling_body, panda_elastic_controller_robust_fl_step4_body, the values between them in w
+ * stack: at most PANDA_ELASTIC_CONTROLLER_ROBUST_FL_STACK_BOUND = 5896 bytes for the flat call, excluding libm
+ * float: relative error 1.9e-05, 4.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ */
+#define PANDA_ELASTIC_CONTROLLER_ROBUST_FL_SZ_ARG 6
+#define PANDA_ELASTIC_CONTROLLER_ROBUST_FL_SZ_RES 1
+#define PANDA_ELASTIC_CONTROLLER_ROBUST_FL_SZ_IW 0
+#define PANDA_ELASTIC_CONTROLLER_ROBUST_FL_SZ_W 132
+#define PANDA_ELASTIC_CONTROLLER_ROBUST_FL_SZ_WORK 139
+#define PANDA_ELASTIC_CONTROLLER_ROBUST_FL_STACK_BOUND 5896
+int panda_elastic_controller_robust_fl(const panda_elastic_real** arg, panda_elastic_real** res, panda_elastic_int* iw, panda_elastic_real* w, int mem);
+int panda_elastic_controller_robust_fl_flat(const panda_elastic_real x[28], const panda_elastic_real q_d[7], const panda_elastic_real dq_d[7], const panda_elastic_real ddq_d[7], const panda_elastic_real q3_d[7], const panda_elastic_real q4_d[7], panda_elastic_real tau[7], panda_elastic_real work[PANDA_ELASTIC_CONTROLLER_ROBUST_FL_SZ_WORK]);
+int panda_elastic_controller_robust_fl_work(panda_elastic_int* sz_arg, panda_elastic_int* sz_res, panda_elastic_int* sz_iw, panda_elastic_int* sz_w);
+panda_elastic_int panda_elastic_controller_robust_fl_n_in(void);
+panda_elastic_int panda_elastic_controller_robust_fl_n_out(void);
+const char* panda_elastic_controller_robust_fl_name_in(panda_elastic_int i);
+const char* panda_elastic_controller_robust_fl_name_out(panda_elastic_int i);
+const panda_elastic_int* panda_elastic_controller_robust_fl_sparsity_in(panda_elastic_int i);
+const panda_elastic_int* panda_elastic_controller_robust_fl_sparsity_out(panda_elastic_int i);
+
 #ifdef __cplusplus
 }
 #endif

@@ -12,7 +12,7 @@
 #define PLANAR2_ELASTIC_OUT_OF_LINE
 #endif
 
-#if !defined(PLANAR2_ELASTIC_SELECT) || defined(PLANAR2_ELASTIC_WITH_DYNAMICS) || defined(PLANAR2_ELASTIC_WITH_PSI) || defined(PLANAR2_ELASTIC_WITH_PSI_INV) || defined(PLANAR2_ELASTIC_WITH_ALPHA) || defined(PLANAR2_ELASTIC_WITH_DECOUPLING) || defined(PLANAR2_ELASTIC_WITH_ALPHA_DECOUPLING) || defined(PLANAR2_ELASTIC_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_ELASTIC_WITH_FEEDFORWARD) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_ELASTIC_WITH_REGRESSOR) || defined(PLANAR2_ELASTIC_WITH_FEEDFORWARD_REGRESSOR) || defined(PLANAR2_ELASTIC_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_ELASTIC_WITH_JACOBIAN) || defined(PLANAR2_ELASTIC_WITH_OBSERVER_INIT) || defined(PLANAR2_ELASTIC_WITH_OBSERVER_STEP) || defined(PLANAR2_ELASTIC_WITH_DYNAMICS_LOAD) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_MOTOR_PD) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_LQR) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_PASSIVITY)
+#if !defined(PLANAR2_ELASTIC_SELECT) || defined(PLANAR2_ELASTIC_WITH_DYNAMICS) || defined(PLANAR2_ELASTIC_WITH_PSI) || defined(PLANAR2_ELASTIC_WITH_PSI_INV) || defined(PLANAR2_ELASTIC_WITH_ALPHA) || defined(PLANAR2_ELASTIC_WITH_DECOUPLING) || defined(PLANAR2_ELASTIC_WITH_ALPHA_DECOUPLING) || defined(PLANAR2_ELASTIC_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_ELASTIC_WITH_FEEDFORWARD) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_ELASTIC_WITH_REGRESSOR) || defined(PLANAR2_ELASTIC_WITH_FEEDFORWARD_REGRESSOR) || defined(PLANAR2_ELASTIC_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_ELASTIC_WITH_JACOBIAN) || defined(PLANAR2_ELASTIC_WITH_OBSERVER_INIT) || defined(PLANAR2_ELASTIC_WITH_OBSERVER_STEP) || defined(PLANAR2_ELASTIC_WITH_DYNAMICS_LOAD) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_MOTOR_PD) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_LQR) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_PASSIVITY) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_COMPOSITE) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_ROBUST_FL)
 static int planar2_elastic_all_finite(const planar2_elastic_real* v, int n) {
   int i;
   for (i = 0; i < n; ++i) {
@@ -22,7 +22,7 @@ static int planar2_elastic_all_finite(const planar2_elastic_real* v, int n) {
 }
 #endif
 
-#if !defined(PLANAR2_ELASTIC_SELECT) || defined(PLANAR2_ELASTIC_WITH_DYNAMICS) || defined(PLANAR2_ELASTIC_WITH_PSI) || defined(PLANAR2_ELASTIC_WITH_PSI_INV) || defined(PLANAR2_ELASTIC_WITH_ALPHA) || defined(PLANAR2_ELASTIC_WITH_DECOUPLING) || defined(PLANAR2_ELASTIC_WITH_ALPHA_DECOUPLING) || defined(PLANAR2_ELASTIC_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_ELASTIC_WITH_FEEDFORWARD) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_ELASTIC_WITH_REGRESSOR) || defined(PLANAR2_ELASTIC_WITH_FEEDFORWARD_REGRESSOR) || defined(PLANAR2_ELASTIC_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_ELASTIC_WITH_JACOBIAN) || defined(PLANAR2_ELASTIC_WITH_OBSERVER_INIT) || defined(PLANAR2_ELASTIC_WITH_OBSERVER_STEP) || defined(PLANAR2_ELASTIC_WITH_DYNAMICS_LOAD) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_MOTOR_PD) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_LQR) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_PASSIVITY)
+#if !defined(PLANAR2_ELASTIC_SELECT) || defined(PLANAR2_ELASTIC_WITH_DYNAMICS) || defined(PLANAR2_ELASTIC_WITH_PSI) || defined(PLANAR2_ELASTIC_WITH_PSI_INV) || defined(PLANAR2_ELASTIC_WITH_ALPHA) || defined(PLANAR2_ELASTIC_WITH_DECOUPLING) || defined(PLANAR2_ELASTIC_WITH_ALPHA_DECOUPLING) || defined(PLANAR2_ELASTIC_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_ELASTIC_WITH_FEEDFORWARD) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_ELASTIC_WITH_REGRESSOR) || defined(PLANAR2_ELASTIC_WITH_FEEDFORWARD_REGRESSOR) || defined(PLANAR2_ELASTIC_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_ELASTIC_WITH_JACOBIAN) || defined(PLANAR2_ELASTIC_WITH_OBSERVER_INIT) || defined(PLANAR2_ELASTIC_WITH_OBSERVER_STEP) || defined(PLANAR2_ELASTIC_WITH_DYNAMICS_LOAD) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_MOTOR_PD) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_LQR) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_PASSIVITY) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_COMPOSITE) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_ROBUST_FL)
 /* read in place of an input the caller passes as NULL (CasADi: all zeros) */
 static const planar2_elastic_real planar2_elastic_zeros[8] = {0};
 #endif
@@ -200,11 +200,8 @@ const planar2_elastic_int* planar2_elastic_dynamics_sparsity_out(planar2_elastic
 #endif /* planar2_elastic_dynamics */
 
 /* ---- psi: z = Psi(x) = [q; dq; ddq; q3] */
-#if !defined(PLANAR2_ELASTIC_SELECT) || defined(PLANAR2_ELASTIC_WITH_PSI)
-static const planar2_elastic_int planar2_elastic_psi_sp_in0[3] = {8, 1, 1};
-static const planar2_elastic_int planar2_elastic_psi_sp_in1[3] = {1, 1, 1};
-static const planar2_elastic_int planar2_elastic_psi_sp_out0[3] = {8, 1, 1};
-
+#if !defined(PLANAR2_ELASTIC_SELECT) || defined(PLANAR2_ELASTIC_WITH_PSI) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_ROBUST_FL)
+/* also called by controller_robust_fl */
 static PLANAR2_ELASTIC_OUT_OF_LINE void planar2_elastic_psi_body(const planar2_elastic_real* x0, const planar2_elastic_real* x1, planar2_elastic_real* r0) {
   planar2_elastic_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
   planar2_elastic_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29;
@@ -383,6 +380,12 @@ static PLANAR2_ELASTIC_OUT_OF_LINE void planar2_elastic_psi_body(const planar2_e
     r0[7] = w1;
   }
 }
+#endif
+
+#if !defined(PLANAR2_ELASTIC_SELECT) || defined(PLANAR2_ELASTIC_WITH_PSI)
+static const planar2_elastic_int planar2_elastic_psi_sp_in0[3] = {8, 1, 1};
+static const planar2_elastic_int planar2_elastic_psi_sp_in1[3] = {1, 1, 1};
+static const planar2_elastic_int planar2_elastic_psi_sp_out0[3] = {8, 1, 1};
 
 int planar2_elastic_psi(const planar2_elastic_real** arg, planar2_elastic_real** res, planar2_elastic_int* iw, planar2_elastic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
@@ -839,8 +842,8 @@ const planar2_elastic_int* planar2_elastic_decoupling_sparsity_out(planar2_elast
 #endif /* planar2_elastic_decoupling */
 
 /* ---- alpha_decoupling: (q4 = alpha(x) + Q(x) tau) and (Q(x) = M(q)^-1 K(phi) B^-1, K(phi) the spring's slope (LDL^T of M, no inverse)), one evaluation */
-#if !defined(PLANAR2_ELASTIC_SELECT) || defined(PLANAR2_ELASTIC_WITH_ALPHA_DECOUPLING) || defined(PLANAR2_ELASTIC_WITH_ALPHA) || defined(PLANAR2_ELASTIC_WITH_DECOUPLING)
-/* also called by alpha, decoupling */
+#if !defined(PLANAR2_ELASTIC_SELECT) || defined(PLANAR2_ELASTIC_WITH_ALPHA_DECOUPLING) || defined(PLANAR2_ELASTIC_WITH_ALPHA) || defined(PLANAR2_ELASTIC_WITH_DECOUPLING) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_ROBUST_FL)
+/* also called by alpha, decoupling, controller_robust_fl */
 static PLANAR2_ELASTIC_OUT_OF_LINE void planar2_elastic_alpha_decoupling_body(const planar2_elastic_real* x0, const planar2_elastic_real* x1, planar2_elastic_real* r0, planar2_elastic_real* r1) {
   planar2_elastic_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
   planar2_elastic_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
@@ -1664,8 +1667,8 @@ const planar2_elastic_int* planar2_elastic_linearizing_control_sparsity_out(plan
 #endif /* planar2_elastic_linearizing_control */
 
 /* ---- feedforward: theta_d = q_d + K^-1(w), w = M(q_d) ddq_d + N(q_d, dq_d); tau_d = B ddtheta_d + w + Dm dtheta_d + f(dtheta_d) */
-#if !defined(PLANAR2_ELASTIC_SELECT) || defined(PLANAR2_ELASTIC_WITH_FEEDFORWARD) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_LQR) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_PASSIVITY)
-/* also called by controller_feedforward_pd, controller_lqr, controller_passivity */
+#if !defined(PLANAR2_ELASTIC_SELECT) || defined(PLANAR2_ELASTIC_WITH_FEEDFORWARD) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_LQR) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_PASSIVITY) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_COMPOSITE)
+/* also called by controller_feedforward_pd, controller_lqr, controller_passivity, controller_composite */
 static PLANAR2_ELASTIC_OUT_OF_LINE void planar2_elastic_feedforward_body(const planar2_elastic_real* x0, const planar2_elastic_real* x1, const planar2_elastic_real* x2, const planar2_elastic_real* x3, const planar2_elastic_real* x4, const planar2_elastic_real* x5, planar2_elastic_real* r0, planar2_elastic_real* r1, planar2_elastic_real* r2, planar2_elastic_real* r3) {
   planar2_elastic_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
   planar2_elastic_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
@@ -2621,8 +2624,8 @@ const planar2_elastic_int* planar2_elastic_controller_sparsity_out(planar2_elast
 #endif /* planar2_elastic_controller */
 
 /* ---- controller_continuous: tau = Q^-1 (v - alpha), v = q4_d + sum_j P_j (q_d^[j] - z_j) */
-#if !defined(PLANAR2_ELASTIC_SELECT) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER)
-/* also called by controller */
+#if !defined(PLANAR2_ELASTIC_SELECT) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_ROBUST_FL)
+/* also called by controller, controller_robust_fl */
 static PLANAR2_ELASTIC_OUT_OF_LINE void planar2_elastic_controller_continuous_body(const planar2_elastic_real* x0, const planar2_elastic_real* x1, const planar2_elastic_real* x2, const planar2_elastic_real* x3, const planar2_elastic_real* x4, const planar2_elastic_real* x5, const planar2_elastic_real* x6, planar2_elastic_real* r0) {
   planar2_elastic_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
   planar2_elastic_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
@@ -5063,3 +5066,364 @@ const planar2_elastic_int* planar2_elastic_controller_passivity_sparsity_out(pla
   }
 }
 #endif /* planar2_elastic_controller_passivity */
+
+/* ---- controller_composite: u = sat((M(q) + B) a + N(q, dq) + Dm dq + f(dq) + K_v ((dtheta_d - dq_d) - (dtheta - dq))), a = ddq_d + K_D (dq_d - dq) + K_P (q_d - q) */
+#if !defined(PLANAR2_ELASTIC_SELECT) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_COMPOSITE)
+static const planar2_elastic_int planar2_elastic_controller_composite_sp_in0[3] = {8, 1, 1};
+static const planar2_elastic_int planar2_elastic_controller_composite_sp_in1[3] = {2, 1, 1};
+static const planar2_elastic_int planar2_elastic_controller_composite_sp_in2[3] = {2, 1, 1};
+static const planar2_elastic_int planar2_elastic_controller_composite_sp_in3[3] = {2, 1, 1};
+static const planar2_elastic_int planar2_elastic_controller_composite_sp_in4[3] = {2, 1, 1};
+static const planar2_elastic_int planar2_elastic_controller_composite_sp_in5[3] = {2, 1, 1};
+static const planar2_elastic_int planar2_elastic_controller_composite_sp_in6[3] = {1, 1, 1};
+static const planar2_elastic_int planar2_elastic_controller_composite_sp_out0[3] = {2, 1, 1};
+
+/* controller_composite is composed of calls: planar2_elastic_feedforward_body, planar2_elastic_controller_composite_step1_body */
+
+static PLANAR2_ELASTIC_OUT_OF_LINE void planar2_elastic_controller_composite_step1_body(const planar2_elastic_real* x0, const planar2_elastic_real* x1, const planar2_elastic_real* x2, const planar2_elastic_real* x3, const planar2_elastic_real* x4, const planar2_elastic_real* x5, planar2_elastic_real* r0) {
+  planar2_elastic_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_elastic_real w16;
+  w0 = x1[1] - x0[1];
+  w0 = 625.0 * w0;
+  w1 = x2[1] - x0[3];
+  w1 = 50.0 * w1;
+  w1 = x3[1] + w1;
+  w0 = w1 + w0;
+  w1 = x1[0] - x0[0];
+  w1 = 625.0 * w1;
+  w2 = x2[0] - x0[2];
+  w2 = 50.0 * w2;
+  w2 = x3[0] + w2;
+  w1 = w2 + w1;
+  w2 = w1 + w0;
+  w3 = 0.2 * x5[0];
+  w4 = w3 * w2;
+  w5 = sin(x0[0]);
+  w5 = 9.81 * w5;
+  w6 = sin(x0[1]);
+  w7 = w6 * w5;
+  w8 = 0.5 * w1;
+  w9 = cos(x0[0]);
+  w10 = 9.81 * w9;
+  w8 = w10 + w8;
+  w10 = cos(x0[1]);
+  w11 = w10 * w8;
+  w7 = w11 - w7;
+  w11 = 0.5 * x0[2];
+  w12 = w6 * w11;
+  w13 = w12 * x0[3];
+  w7 = w7 - w13;
+  w13 = x5[0] * w7;
+  w4 = w13 + w4;
+  w13 = x5[0] * w12;
+  w14 = x0[2] + x0[3];
+  w15 = w14 * w13;
+  w4 = w4 + w15;
+  w4 = w10 * w4;
+  w15 = w3 * w14;
+  w11 = w10 * w11;
+  w16 = x5[0] * w11;
+  w15 = w16 + w15;
+  w14 = w14 * w15;
+  w8 = w6 * w8;
+  w5 = w10 * w5;
+  w5 = w5 + w8;
+  w8 = w11 * x0[3];
+  w5 = w5 + w8;
+  w5 = x5[0] * w5;
+  w5 = w5 - w14;
+  w5 = w6 * w5;
+  w4 = w5 + w4;
+  w4 = 0.5 * w4;
+  w5 = w11 * w13;
+  w6 = w12 * w15;
+  w5 = w6 - w5;
+  w3 = w3 * w7;
+  w6 = 0.04000000000000001 * x5[0];
+  w6 = 0.02 + w6;
+  w2 = w6 * w2;
+  w2 = w2 + w3;
+  w2 = w2 + w5;
+  w3 = w2 + w4;
+  w4 = 0.16666666666666666 * w1;
+  w5 = 4.905 * w9;
+  w4 = w4 + w5;
+  w3 = w4 + w3;
+  w4 = 0.1 * x0[2];
+  w3 = w3 + w4;
+  w1 = 0.05 * w1;
+  w4 = 0.05 * x0[2];
+  w1 = w1 + w4;
+  w1 = w3 + w1;
+  w3 = x0[6] - x0[2];
+  w4 = x4[0] - x2[0];
+  w3 = w4 - w3;
+  w3 = 9.09137858396415 * w3;
+  w1 = w1 + w3;
+  w3 = 0.1 * x0[3];
+  w2 = w2 + w3;
+  w0 = 0.03 * w0;
+  w3 = 0.05 * x0[3];
+  w0 = w0 + w3;
+  w0 = w2 + w0;
+  w2 = x0[7] - x0[3];
+  w3 = x4[1] - x2[1];
+  w2 = w3 - w2;
+  w2 = 6.358065743604732 * w2;
+  w0 = w0 + w2;
+  if (r0) {
+    r0[0] = w1;
+    r0[1] = w0;
+  }
+}
+
+static PLANAR2_ELASTIC_OUT_OF_LINE void planar2_elastic_controller_composite_body(const planar2_elastic_real* x0, const planar2_elastic_real* x1, const planar2_elastic_real* x2, const planar2_elastic_real* x3, const planar2_elastic_real* x4, const planar2_elastic_real* x5, const planar2_elastic_real* x6, planar2_elastic_real* r0, planar2_elastic_real* w) {
+  planar2_elastic_feedforward_body(x1, x2, x3, x4, x5, x6, 0, w, 0, 0);
+  planar2_elastic_controller_composite_step1_body(x0, x1, x2, x3, w, x6, r0);
+}
+
+int planar2_elastic_controller_composite(const planar2_elastic_real** arg, planar2_elastic_real** res, planar2_elastic_int* iw, planar2_elastic_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  if (!w) return 1; /* the 2 reals of w that _work reports hold the values between the calls */
+  planar2_elastic_controller_composite_body(arg[0] ? arg[0] : planar2_elastic_zeros, arg[1] ? arg[1] : planar2_elastic_zeros, arg[2] ? arg[2] : planar2_elastic_zeros, arg[3] ? arg[3] : planar2_elastic_zeros, arg[4] ? arg[4] : planar2_elastic_zeros, arg[5] ? arg[5] : planar2_elastic_zeros, arg[6] ? arg[6] : planar2_elastic_zeros, res[0], w);
+  return 0;
+}
+
+int planar2_elastic_controller_composite_flat(const planar2_elastic_real x[8], const planar2_elastic_real q_d[2], const planar2_elastic_real dq_d[2], const planar2_elastic_real ddq_d[2], const planar2_elastic_real q3_d[2], const planar2_elastic_real q4_d[2], const planar2_elastic_real params[1], planar2_elastic_real tau[2], planar2_elastic_real work[PLANAR2_ELASTIC_CONTROLLER_COMPOSITE_SZ_WORK]) {
+  const planar2_elastic_real* arg[7];
+  planar2_elastic_real* res[1];
+  int i;
+  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !params || !tau) return PLANAR2_ELASTIC_ERR_NULL_ARGUMENT;
+  if (!planar2_elastic_all_finite(x, 8)) return PLANAR2_ELASTIC_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_all_finite(q_d, 2)) return PLANAR2_ELASTIC_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_all_finite(dq_d, 2)) return PLANAR2_ELASTIC_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_all_finite(ddq_d, 2)) return PLANAR2_ELASTIC_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_all_finite(q3_d, 2)) return PLANAR2_ELASTIC_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_all_finite(q4_d, 2)) return PLANAR2_ELASTIC_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_all_finite(params, 1)) return PLANAR2_ELASTIC_ERR_NONFINITE_INPUT;
+  arg[0] = x;
+  arg[1] = q_d;
+  arg[2] = dq_d;
+  arg[3] = ddq_d;
+  arg[4] = q3_d;
+  arg[5] = q4_d;
+  arg[6] = params;
+  res[0] = work + 0;
+  planar2_elastic_controller_composite(arg, res, 0, work + 2, 0);
+  if (!planar2_elastic_all_finite(work + 0, 2)) return PLANAR2_ELASTIC_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 2; ++i) tau[i] = work[0 + i];
+  return PLANAR2_ELASTIC_OK;
+}
+
+int planar2_elastic_controller_composite_work(planar2_elastic_int* sz_arg, planar2_elastic_int* sz_res, planar2_elastic_int* sz_iw, planar2_elastic_int* sz_w) {
+  if (sz_arg) *sz_arg = 7;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 2;
+  return 0;
+}
+
+planar2_elastic_int planar2_elastic_controller_composite_n_in(void) { return 7; }
+
+planar2_elastic_int planar2_elastic_controller_composite_n_out(void) { return 1; }
+
+const char* planar2_elastic_controller_composite_name_in(planar2_elastic_int i) {
+  switch (i) {
+    case 0: return "x";
+    case 1: return "q_d";
+    case 2: return "dq_d";
+    case 3: return "ddq_d";
+    case 4: return "q3_d";
+    case 5: return "q4_d";
+    case 6: return "params";
+    default: return 0;
+  }
+}
+
+const char* planar2_elastic_controller_composite_name_out(planar2_elastic_int i) {
+  switch (i) {
+    case 0: return "tau";
+    default: return 0;
+  }
+}
+
+const planar2_elastic_int* planar2_elastic_controller_composite_sparsity_in(planar2_elastic_int i) {
+  switch (i) {
+    case 0: return planar2_elastic_controller_composite_sp_in0;
+    case 1: return planar2_elastic_controller_composite_sp_in1;
+    case 2: return planar2_elastic_controller_composite_sp_in2;
+    case 3: return planar2_elastic_controller_composite_sp_in3;
+    case 4: return planar2_elastic_controller_composite_sp_in4;
+    case 5: return planar2_elastic_controller_composite_sp_in5;
+    case 6: return planar2_elastic_controller_composite_sp_in6;
+    default: return 0;
+  }
+}
+
+const planar2_elastic_int* planar2_elastic_controller_composite_sparsity_out(planar2_elastic_int i) {
+  switch (i) {
+    case 0: return planar2_elastic_controller_composite_sp_out0;
+    default: return 0;
+  }
+}
+#endif /* planar2_elastic_controller_composite */
+
+/* ---- controller_robust_fl: u = sat(controller(x, J) + Q(x)^-1 da), da_o = -rho_o w_o / max(|w_o|, eps_o), w_t = B^T P_t e_t, e_t = Psi(x) - J, A_t^T P_t + P_t A_t = -I */
+#if !defined(PLANAR2_ELASTIC_SELECT) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_ROBUST_FL)
+static const planar2_elastic_int planar2_elastic_controller_robust_fl_sp_in0[3] = {8, 1, 1};
+static const planar2_elastic_int planar2_elastic_controller_robust_fl_sp_in1[3] = {2, 1, 1};
+static const planar2_elastic_int planar2_elastic_controller_robust_fl_sp_in2[3] = {2, 1, 1};
+static const planar2_elastic_int planar2_elastic_controller_robust_fl_sp_in3[3] = {2, 1, 1};
+static const planar2_elastic_int planar2_elastic_controller_robust_fl_sp_in4[3] = {2, 1, 1};
+static const planar2_elastic_int planar2_elastic_controller_robust_fl_sp_in5[3] = {2, 1, 1};
+static const planar2_elastic_int planar2_elastic_controller_robust_fl_sp_in6[3] = {1, 1, 1};
+static const planar2_elastic_int planar2_elastic_controller_robust_fl_sp_out0[3] = {2, 1, 1};
+
+/* controller_robust_fl is composed of calls: planar2_elastic_controller_continuous_body, planar2_elastic_psi_body, planar2_elastic_alpha_decoupling_body, planar2_elastic_controller_robust_fl_step3_body */
+
+static PLANAR2_ELASTIC_OUT_OF_LINE void planar2_elastic_controller_robust_fl_step3_body(const planar2_elastic_real* x0, const planar2_elastic_real* x1, const planar2_elastic_real* x2, const planar2_elastic_real* x3, const planar2_elastic_real* x4, const planar2_elastic_real* x5, const planar2_elastic_real* x6, planar2_elastic_real* r0) {
+  planar2_elastic_real w0, w1, w2, w3, w4;
+  w0 = x1[3] - x4[1];
+  w0 = 1.0868173148444447 * w0;
+  w1 = x1[1] - x3[1];
+  w1 = 1.28e-06 * w1;
+  w0 = w1 + w0;
+  w1 = x1[5] - x5[1];
+  w1 = 0.15650040268800003 * w1;
+  w0 = w0 + w1;
+  w1 = x1[7] - x6[1];
+  w1 = 0.007294448918755556 * w1;
+  w0 = w0 + w1;
+  w1 = w0 * w0;
+  w2 = x1[2] - x4[0];
+  w2 = 1.0868173148444447 * w2;
+  w3 = x1[0] - x3[0];
+  w3 = 1.28e-06 * w3;
+  w2 = w3 + w2;
+  w3 = x1[4] - x5[0];
+  w3 = 0.15650040268800003 * w3;
+  w2 = w2 + w3;
+  w3 = x1[6] - x6[0];
+  w3 = 0.007294448918755556 * w3;
+  w2 = w2 + w3;
+  w3 = w2 * w2;
+  w1 = w3 + w1;
+  w1 = sqrt(w1);
+  w1 = fmax(w1, 206.98566662262368);
+  w0 = (-2553820.0628340566) * w0;
+  w0 = w0 / w1;
+  w3 = x2[2] * x2[1];
+  w4 = x2[0] * x2[3];
+  w3 = w4 - w3;
+  w4 = x2[2] / w3;
+  w4 = w4 * w0;
+  w2 = (-2553820.0628340566) * w2;
+  w1 = w2 / w1;
+  w2 = x2[3] / w3;
+  w2 = w2 * w1;
+  w2 = w2 - w4;
+  w2 = x0[0] + w2;
+  w4 = x2[1] / w3;
+  w1 = w4 * w1;
+  w3 = x2[0] / w3;
+  w0 = w3 * w0;
+  w0 = w0 - w1;
+  w0 = x0[1] + w0;
+  if (r0) {
+    r0[0] = w2;
+    r0[1] = w0;
+  }
+}
+
+static PLANAR2_ELASTIC_OUT_OF_LINE void planar2_elastic_controller_robust_fl_body(const planar2_elastic_real* x0, const planar2_elastic_real* x1, const planar2_elastic_real* x2, const planar2_elastic_real* x3, const planar2_elastic_real* x4, const planar2_elastic_real* x5, const planar2_elastic_real* x6, planar2_elastic_real* r0, planar2_elastic_real* w) {
+  planar2_elastic_controller_continuous_body(x0, x1, x2, x3, x4, x5, x6, w);
+  planar2_elastic_psi_body(x0, x6, w + 2);
+  planar2_elastic_alpha_decoupling_body(x0, x6, 0, w + 10);
+  planar2_elastic_controller_robust_fl_step3_body(w, w + 2, w + 10, x1, x2, x3, x4, r0);
+}
+
+int planar2_elastic_controller_robust_fl(const planar2_elastic_real** arg, planar2_elastic_real** res, planar2_elastic_int* iw, planar2_elastic_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  if (!w) return 1; /* the 14 reals of w that _work reports hold the values between the calls */
+  planar2_elastic_controller_robust_fl_body(arg[0] ? arg[0] : planar2_elastic_zeros, arg[1] ? arg[1] : planar2_elastic_zeros, arg[2] ? arg[2] : planar2_elastic_zeros, arg[3] ? arg[3] : planar2_elastic_zeros, arg[4] ? arg[4] : planar2_elastic_zeros, arg[5] ? arg[5] : planar2_elastic_zeros, arg[6] ? arg[6] : planar2_elastic_zeros, res[0], w);
+  return 0;
+}
+
+int planar2_elastic_controller_robust_fl_flat(const planar2_elastic_real x[8], const planar2_elastic_real q_d[2], const planar2_elastic_real dq_d[2], const planar2_elastic_real ddq_d[2], const planar2_elastic_real q3_d[2], const planar2_elastic_real q4_d[2], const planar2_elastic_real params[1], planar2_elastic_real tau[2], planar2_elastic_real work[PLANAR2_ELASTIC_CONTROLLER_ROBUST_FL_SZ_WORK]) {
+  const planar2_elastic_real* arg[7];
+  planar2_elastic_real* res[1];
+  int i;
+  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !params || !tau) return PLANAR2_ELASTIC_ERR_NULL_ARGUMENT;
+  if (!planar2_elastic_all_finite(x, 8)) return PLANAR2_ELASTIC_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_all_finite(q_d, 2)) return PLANAR2_ELASTIC_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_all_finite(dq_d, 2)) return PLANAR2_ELASTIC_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_all_finite(ddq_d, 2)) return PLANAR2_ELASTIC_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_all_finite(q3_d, 2)) return PLANAR2_ELASTIC_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_all_finite(q4_d, 2)) return PLANAR2_ELASTIC_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_all_finite(params, 1)) return PLANAR2_ELASTIC_ERR_NONFINITE_INPUT;
+  arg[0] = x;
+  arg[1] = q_d;
+  arg[2] = dq_d;
+  arg[3] = ddq_d;
+  arg[4] = q3_d;
+  arg[5] = q4_d;
+  arg[6] = params;
+  res[0] = work + 0;
+  planar2_elastic_controller_robust_fl(arg, res, 0, work + 2, 0);
+  if (!planar2_elastic_all_finite(work + 0, 2)) return PLANAR2_ELASTIC_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 2; ++i) tau[i] = work[0 + i];
+  return PLANAR2_ELASTIC_OK;
+}
+
+int planar2_elastic_controller_robust_fl_work(planar2_elastic_int* sz_arg, planar2_elastic_int* sz_res, planar2_elastic_int* sz_iw, planar2_elastic_int* sz_w) {
+  if (sz_arg) *sz_arg = 7;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 14;
+  return 0;
+}
+
+planar2_elastic_int planar2_elastic_controller_robust_fl_n_in(void) { return 7; }
+
+planar2_elastic_int planar2_elastic_controller_robust_fl_n_out(void) { return 1; }
+
+const char* planar2_elastic_controller_robust_fl_name_in(planar2_elastic_int i) {
+  switch (i) {
+    case 0: return "x";
+    case 1: return "q_d";
+    case 2: return "dq_d";
+    case 3: return "ddq_d";
+    case 4: return "q3_d";
+    case 5: return "q4_d";
+    case 6: return "params";
+    default: return 0;
+  }
+}
+
+const char* planar2_elastic_controller_robust_fl_name_out(planar2_elastic_int i) {
+  switch (i) {
+    case 0: return "tau";
+    default: return 0;
+  }
+}
+
+const planar2_elastic_int* planar2_elastic_controller_robust_fl_sparsity_in(planar2_elastic_int i) {
+  switch (i) {
+    case 0: return planar2_elastic_controller_robust_fl_sp_in0;
+    case 1: return planar2_elastic_controller_robust_fl_sp_in1;
+    case 2: return planar2_elastic_controller_robust_fl_sp_in2;
+    case 3: return planar2_elastic_controller_robust_fl_sp_in3;
+    case 4: return planar2_elastic_controller_robust_fl_sp_in4;
+    case 5: return planar2_elastic_controller_robust_fl_sp_in5;
+    case 6: return planar2_elastic_controller_robust_fl_sp_in6;
+    default: return 0;
+  }
+}
+
+const planar2_elastic_int* planar2_elastic_controller_robust_fl_sparsity_out(planar2_elastic_int i) {
+  switch (i) {
+    case 0: return planar2_elastic_controller_robust_fl_sp_out0;
+    default: return 0;
+  }
+}
+#endif /* planar2_elastic_controller_robust_fl */

@@ -596,6 +596,54 @@ const char* planar2_elastic_controller_passivity_name_out(planar2_elastic_int i)
 const planar2_elastic_int* planar2_elastic_controller_passivity_sparsity_in(planar2_elastic_int i);
 const planar2_elastic_int* planar2_elastic_controller_passivity_sparsity_out(planar2_elastic_int i);
 
+/* controller_composite: u = sat((M(q) + B) a + N(q, dq) + Dm dq + f(dq) + K_v ((dtheta_d - dq_d) - (dtheta - dq))), a = ddq_d + K_D (dq_d - dq) + K_P (q_d - q)
+ * inputs: x[8], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], params[1]
+ * outputs: tau[2]
+ * operations: 238
+ * work: PLANAR2_ELASTIC_CONTROLLER_COMPOSITE_SZ_WORK = 4 reals (32 bytes, flat); calls planar2_elastic_feedforward_body, planar2_elastic_controller_composite_step1_body, the values between them in w
+ * stack: at most PLANAR2_ELASTIC_CONTROLLER_COMPOSITE_STACK_BOUND = 1464 bytes for the flat call, excluding libm
+ * float: relative error 1.2e-07, 6.9 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ */
+#define PLANAR2_ELASTIC_CONTROLLER_COMPOSITE_SZ_ARG 7
+#define PLANAR2_ELASTIC_CONTROLLER_COMPOSITE_SZ_RES 1
+#define PLANAR2_ELASTIC_CONTROLLER_COMPOSITE_SZ_IW 0
+#define PLANAR2_ELASTIC_CONTROLLER_COMPOSITE_SZ_W 2
+#define PLANAR2_ELASTIC_CONTROLLER_COMPOSITE_SZ_WORK 4
+#define PLANAR2_ELASTIC_CONTROLLER_COMPOSITE_STACK_BOUND 1464
+int planar2_elastic_controller_composite(const planar2_elastic_real** arg, planar2_elastic_real** res, planar2_elastic_int* iw, planar2_elastic_real* w, int mem);
+int planar2_elastic_controller_composite_flat(const planar2_elastic_real x[8], const planar2_elastic_real q_d[2], const planar2_elastic_real dq_d[2], const planar2_elastic_real ddq_d[2], const planar2_elastic_real q3_d[2], const planar2_elastic_real q4_d[2], const planar2_elastic_real params[1], planar2_elastic_real tau[2], planar2_elastic_real work[PLANAR2_ELASTIC_CONTROLLER_COMPOSITE_SZ_WORK]);
+int planar2_elastic_controller_composite_work(planar2_elastic_int* sz_arg, planar2_elastic_int* sz_res, planar2_elastic_int* sz_iw, planar2_elastic_int* sz_w);
+planar2_elastic_int planar2_elastic_controller_composite_n_in(void);
+planar2_elastic_int planar2_elastic_controller_composite_n_out(void);
+const char* planar2_elastic_controller_composite_name_in(planar2_elastic_int i);
+const char* planar2_elastic_controller_composite_name_out(planar2_elastic_int i);
+const planar2_elastic_int* planar2_elastic_controller_composite_sparsity_in(planar2_elastic_int i);
+const planar2_elastic_int* planar2_elastic_controller_composite_sparsity_out(planar2_elastic_int i);
+
+/* controller_robust_fl: u = sat(controller(x, J) + Q(x)^-1 da), da_o = -rho_o w_o / max(|w_o|, eps_o), w_t = B^T P_t e_t, e_t = Psi(x) - J, A_t^T P_t + P_t A_t = -I
+ * inputs: x[8], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], params[1]
+ * outputs: tau[2]
+ * operations: 624
+ * work: PLANAR2_ELASTIC_CONTROLLER_ROBUST_FL_SZ_WORK = 16 reals (128 bytes, flat); calls planar2_elastic_controller_continuous_body, planar2_elastic_psi_body, planar2_elastic_alpha_decoupling_body, planar2_elastic_controller_robust_fl_step3_body, the values between them in w
+ * stack: at most PLANAR2_ELASTIC_CONTROLLER_ROBUST_FL_STACK_BOUND = 1584 bytes for the flat call, excluding libm
+ * float: relative error 4.5e-07, 6.3 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ */
+#define PLANAR2_ELASTIC_CONTROLLER_ROBUST_FL_SZ_ARG 7
+#define PLANAR2_ELASTIC_CONTROLLER_ROBUST_FL_SZ_RES 1
+#define PLANAR2_ELASTIC_CONTROLLER_ROBUST_FL_SZ_IW 0
+#define PLANAR2_ELASTIC_CONTROLLER_ROBUST_FL_SZ_W 14
+#define PLANAR2_ELASTIC_CONTROLLER_ROBUST_FL_SZ_WORK 16
+#define PLANAR2_ELASTIC_CONTROLLER_ROBUST_FL_STACK_BOUND 1584
+int planar2_elastic_controller_robust_fl(const planar2_elastic_real** arg, planar2_elastic_real** res, planar2_elastic_int* iw, planar2_elastic_real* w, int mem);
+int planar2_elastic_controller_robust_fl_flat(const planar2_elastic_real x[8], const planar2_elastic_real q_d[2], const planar2_elastic_real dq_d[2], const planar2_elastic_real ddq_d[2], const planar2_elastic_real q3_d[2], const planar2_elastic_real q4_d[2], const planar2_elastic_real params[1], planar2_elastic_real tau[2], planar2_elastic_real work[PLANAR2_ELASTIC_CONTROLLER_ROBUST_FL_SZ_WORK]);
+int planar2_elastic_controller_robust_fl_work(planar2_elastic_int* sz_arg, planar2_elastic_int* sz_res, planar2_elastic_int* sz_iw, planar2_elastic_int* sz_w);
+planar2_elastic_int planar2_elastic_controller_robust_fl_n_in(void);
+planar2_elastic_int planar2_elastic_controller_robust_fl_n_out(void);
+const char* planar2_elastic_controller_robust_fl_name_in(planar2_elastic_int i);
+const char* planar2_elastic_controller_robust_fl_name_out(planar2_elastic_int i);
+const planar2_elastic_int* planar2_elastic_controller_robust_fl_sparsity_in(planar2_elastic_int i);
+const planar2_elastic_int* planar2_elastic_controller_robust_fl_sparsity_out(planar2_elastic_int i);
+
 #ifdef __cplusplus
 }
 #endif

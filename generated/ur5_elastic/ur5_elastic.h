@@ -548,6 +548,30 @@ const char* ur5_elastic_controller_passivity_name_out(ur5_elastic_int i);
 const ur5_elastic_int* ur5_elastic_controller_passivity_sparsity_in(ur5_elastic_int i);
 const ur5_elastic_int* ur5_elastic_controller_passivity_sparsity_out(ur5_elastic_int i);
 
+/* controller_composite: u = sat((M(q) + B) a + N(q, dq) + Dm dq + f(dq) + K_v ((dtheta_d - dq_d) - (dtheta - dq))), a = ddq_d + K_D (dq_d - dq) + K_P (q_d - q)
+ * inputs: x[24], q_d[6], dq_d[6], ddq_d[6], q3_d[6], q4_d[6]
+ * outputs: tau[6]
+ * operations: 1844
+ * work: UR5_ELASTIC_CONTROLLER_COMPOSITE_SZ_WORK = 12 reals (96 bytes, flat); calls ur5_elastic_feedforward_body, ur5_elastic_controller_composite_step1_body, the values between them in w
+ * stack: at most UR5_ELASTIC_CONTROLLER_COMPOSITE_STACK_BOUND = 4696 bytes for the flat call, excluding libm
+ * float: relative error 2.0e-07, 6.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ */
+#define UR5_ELASTIC_CONTROLLER_COMPOSITE_SZ_ARG 6
+#define UR5_ELASTIC_CONTROLLER_COMPOSITE_SZ_RES 1
+#define UR5_ELASTIC_CONTROLLER_COMPOSITE_SZ_IW 0
+#define UR5_ELASTIC_CONTROLLER_COMPOSITE_SZ_W 6
+#define UR5_ELASTIC_CONTROLLER_COMPOSITE_SZ_WORK 12
+#define UR5_ELASTIC_CONTROLLER_COMPOSITE_STACK_BOUND 4696
+int ur5_elastic_controller_composite(const ur5_elastic_real** arg, ur5_elastic_real** res, ur5_elastic_int* iw, ur5_elastic_real* w, int mem);
+int ur5_elastic_controller_composite_flat(const ur5_elastic_real x[24], const ur5_elastic_real q_d[6], const ur5_elastic_real dq_d[6], const ur5_elastic_real ddq_d[6], const ur5_elastic_real q3_d[6], const ur5_elastic_real q4_d[6], ur5_elastic_real tau[6], ur5_elastic_real work[UR5_ELASTIC_CONTROLLER_COMPOSITE_SZ_WORK]);
+int ur5_elastic_controller_composite_work(ur5_elastic_int* sz_arg, ur5_elastic_int* sz_res, ur5_elastic_int* sz_iw, ur5_elastic_int* sz_w);
+ur5_elastic_int ur5_elastic_controller_composite_n_in(void);
+ur5_elastic_int ur5_elastic_controller_composite_n_out(void);
+const char* ur5_elastic_controller_composite_name_in(ur5_elastic_int i);
+const char* ur5_elastic_controller_composite_name_out(ur5_elastic_int i);
+const ur5_elastic_int* ur5_elastic_controller_composite_sparsity_in(ur5_elastic_int i);
+const ur5_elastic_int* ur5_elastic_controller_composite_sparsity_out(ur5_elastic_int i);
+
 #ifdef __cplusplus
 }
 #endif
