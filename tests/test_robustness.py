@@ -22,7 +22,7 @@ from vsagen.cli import main
 from vsagen.errors import UserError
 
 PLANAR = ROOT / "models" / "planar2_elastic.yaml"
-STUDY = ["--uncertainty", "mass=0.1", "--samples", "6", "--seed", "3", "--substeps", "4", "--no-plots"]
+STUDY = ["--uncertainty", "mass=0.1,stiffness=0,motor_inertia=0", "--samples", "6", "--seed", "3", "--substeps", "4", "--no-plots"]
 
 
 def _figures(capsys, *argv) -> tuple[int, dict]:
@@ -92,9 +92,9 @@ def test_the_same_figures_on_a_real_cluster(tmp_path, capsys):
     ("planar2_closed_form", ["--uncertainty", "mass=0.1"], "option --uncertainty:"),
     ("planar2_elastic", ["--uncertainty", "params.m2=1.8:1.2"], "option --uncertainty:"),
     ("planar2_elastic", ["--uncertainty", "mass=0.1", "--samples", "0"], "option --samples: must be in [1, 100000]"),
-    ("planar2_elastic", ["--uncertainty", "mass=0.1", "--law", "composite"], "option --law: planar2_elastic has no "
-                                                                             "law 'composite'"),
-    ("planar2_elastic", [], "planar2_elastic: no uncertainty to study"),
+    ("planar2_elastic", ["--uncertainty", "mass=0.1", "--law", "sliding_mode"], "option --law: planar2_elastic has no "
+                                                                                "law 'sliding_mode'"),
+    ("planar2_rigid", [], "planar2_rigid: no uncertainty to study"),
 ])
 def test_bad_input_is_refused(tmp_path, capsys, model, options, message):
     assert main(["robustness", str(ROOT / "models" / f"{model}.yaml"), *options, "-o", str(tmp_path / "r")]) == 2
