@@ -61,9 +61,10 @@ def test_a_render_is_the_same_forked_and_in_one_process(monkeypatch):
 
 
 def test_a_model_is_the_same_with_its_analyses_forked_and_in_one_process(monkeypatch):
-    """`build_model` takes the modal and disturbance analyses from a child while it adds the sampled
-    controller: the same model data either way (the Panda elastic: sampled, observer, a load model)."""
-    from vsagen.families import build_model
+    """`build_model` takes the modal and disturbance analyses from a child while the laws stage adds the
+    sampled controller and the declared laws: the same model data either way (the Panda elastic: sampled,
+    observer, a load model, seven laws)."""
+    from vsagen.laws import build_model
     from vsagen.spec.schema import load_spec
     spec = load_spec(ROOT / "models" / "panda_elastic.yaml")
     forked = build_model(spec)

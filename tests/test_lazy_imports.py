@@ -1,5 +1,6 @@
 """sympy (a quarter of a second to import) is loaded by the first expression of a model file, not by
-a model of plain numbers: `vsagen build` of the Panda elastic never imports it."""
+a model of plain numbers: `vsagen build` of the UR5 elastic never imports it. (The Panda elastic does: its
+robust_fl law derives rho on the uncertain plant, whose factors are sympy symbols of the model's formulas.)"""
 
 from __future__ import annotations
 
@@ -23,7 +24,7 @@ def _build_in_a_fresh_process(model: str, out) -> tuple[str, str]:
 
 
 def test_a_model_of_numbers_builds_without_sympy(tmp_path):
-    assert _build_in_a_fresh_process("panda_elastic.yaml", tmp_path / "panda") == ("0", "False")
+    assert _build_in_a_fresh_process("ur5_elastic.yaml", tmp_path / "ur5") == ("0", "False")
 
 
 def test_a_model_with_expressions_loads_it(tmp_path):

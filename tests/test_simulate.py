@@ -26,7 +26,7 @@ import pytest
 from conftest import ROOT, built
 from vsagen.cli import main
 from vsagen.emit.codegen import render
-from vsagen.families.sampled import continuous_only
+from vsagen.laws.sampled import continuous_only
 from vsagen.spec.experiment import Load
 from vsagen.tools import simulate
 

@@ -1,7 +1,7 @@
 """The sampled law's rate in C: `<MODEL>_CONTROL_RATE_HZ`, `<MODEL>_CONTROL_PERIOD` and a call that
 refuses any other period.
 
-The sampled `controller` (`families.sampled`) holds its period T = 1 / rate inside: it predicts the
+The sampled `controller` (`laws.sampled`) holds its period T = 1 / rate inside: it predicts the
 state at the middle of the zero-order hold, x_mid = x_k + (T/2) f(x_k, u_0), so called at another
 rate it is a wrong law that still returns 0. `<model>_controller_checked(dt, <controller_flat's
 arguments>)` compares the caller's sample time with the built period first:

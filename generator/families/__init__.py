@@ -1,13 +1,15 @@
 """families stage: one builder per model family (section 3 of DESIGN.md).
 
 Takes a `ModelSpec`.
-Returns a `BuiltModel` (`model`): the layout and the CasADi functions of the family (`build_model`).
+Returns a `BuiltModel` (`model`): the layout and the CasADi functions of the family (`build_model`); the
+laws stage adds its laws on this core while the analyses run on the other (`build_model`'s `extend`).
 May import: errors, version, background, spec, dynamics, linearize.
 """
 
 from __future__ import annotations
 
 import dataclasses
+from typing import Callable
 
 import casadi as ca
 
@@ -17,7 +19,6 @@ from ..errors import Location, UserError
 from ..spec.robot import Tree
 from ..spec.schema import ModelSpec
 from . import antagonistic, elastic, mixed, rigid, viscoelastic, vsa
-from .adaptive import with_adaptive
 from .common import kinematics
 from .disturbance import disturbance_analysis
 from .fused import with_alpha_decoupling
@@ -26,7 +27,6 @@ from .model import BuiltModel
 from .modes import modal_analysis
 from .observer import observer_functions
 from .regressors import with_regressors
-from .sampled import with_sampled_controller
 from .samples import check_finite, check_mass_matrix
 
 
@@ -95,12 +95,14 @@ def _with_observer(model: BuiltModel) -> BuiltModel:
                                layout=model.layout + (("observer", layout),))
 
 
-def build_model(spec: ModelSpec) -> BuiltModel:
-    """The family's functions, refused before emission when they are unreasonably large."""
+def build_model(spec: ModelSpec, extend: Callable[[BuiltModel], BuiltModel] | None = None) -> BuiltModel:
+    """The family's functions, refused before emission when they are unreasonably large; `extend` (the laws
+    stage's: the sampled controller, the adaptive law, the declared laws) adds functions of its own on this
+    core while the modal and disturbance analyses run on the other, and every function is checked finite."""
     try:
         check_mass_matrix(spec)
         _early_size_check(spec)
-        model = _with_kinematics(with_adaptive(with_regressors(split_load(BUILDERS[spec.family](spec)))))
+        model = _with_kinematics(with_regressors(split_load(BUILDERS[spec.family](spec))))
         model = with_alpha_decoupling(model)
     except UserError as exc:  # raised by a builder or the linearize stage: point at the model file
         if exc.location is not None:
@@ -114,11 +116,11 @@ def build_model(spec: ModelSpec) -> BuiltModel:
                          f"{largest.function.n_instructions():,}")
     model = _with_observer(model)
     # the analyses (plain data, from ψ, α and dynamics_load) on the second core while this one adds the
-    # sampled controller and checks every function (in that order: the same first error as one process)
+    # laws and checks every function (in that order: the same first error as one process)
     analyses = Background(lambda: (modal_analysis(spec), disturbance_analysis(model)))
     try:
-        if spec.control_rate is not None and model.has("controller"):
-            model = with_sampled_controller(model, spec.control_rate)
+        if extend is not None:
+            model = extend(model)
         check_finite(model)
     except BaseException:
         analyses.cancel()

@@ -1,9 +1,13 @@
-"""laws stage: the control laws of a model beside its family's own (DESIGN 9.2).
+"""laws stage: the control laws of a model (DESIGN 9.2).
 
-Takes a `BuiltModel` (families), with the laws its spec declares in `control.laws`.
-Returns the model with one generated function `controller_<law>` per declared law beyond the family's
-own (feedback linearization; computed torque on a rigid arm: `controller`, `computed_torque`) and
-their records `BuiltModel.laws` (`law.Law`: kind, the quantities used, the gains and their rules).
+Takes a `BuiltModel` (families: the model, its derived quantities and the family's own law, feedback
+linearization `controller` or a rigid arm's `computed_torque`), with the laws its spec declares in
+`control.laws`.
+Returns the model with the laws built on it: the sampled form of feedback linearization at a known rate
+(`sampled`: `controller`, the continuous law as `controller_continuous`), the Slotine–Li adaptive law of a
+rigid arm (`adaptive`: `adaptive_step`), and one generated function `controller_<law>` per declared law
+beyond the family's own, with their records `BuiltModel.laws` (`law.Law`: kind, the quantities used,
+the gains and their rules).
 May import: errors, version, background, spec, dynamics, linearize, families.
 """
 
@@ -17,11 +21,13 @@ from ..families.model import BuiltModel
 from ..families.samples import check_finite
 from ..spec.laws import LawDeclaration
 from ..spec.schema import ModelSpec
+from .adaptive import with_adaptive
 from .gains import pd_gains
 from .law import Law
 from . import composite, passivity, robust_fl
 from .lqr import SCALES, lqr_gain, lqr_law
 from .motor_side import motor_side
+from .sampled import with_sampled_controller
 from .pd import pd_law
 
 KINDS = {"feedforward_pd": "tracking", "motor_pd": "regulation", "lqr": "tracking", "passivity": "tracking",
@@ -102,6 +108,16 @@ def with_laws(model: BuiltModel) -> BuiltModel:
     return dataclasses.replace(model, functions=model.functions + tuple(functions), laws=tuple(laws))
 
 
+def own_laws(model: BuiltModel) -> BuiltModel:
+    """The laws of the family's model: its sampled controller where a rate is known, the adaptive law where
+    declared, then the laws of `control.laws` (`with_laws`, on the sampled model: robust_fl adds to its
+    continuous law)."""
+    model = with_adaptive(model)
+    if model.spec.control_rate is not None and model.has("controller"):
+        model = with_sampled_controller(model, model.spec.control_rate)
+    return with_laws(model)
+
+
 def build_model(spec: ModelSpec) -> BuiltModel:
-    """The family's model (`families.build_model`) with its declared laws."""
-    return with_laws(build_family_model(spec))
+    """The family's model (`families.build_model`) with its laws (`own_laws`), built while its analyses run."""
+    return build_family_model(spec, extend=own_laws)

@@ -32,7 +32,7 @@ import numpy as np
 
 from ..errors import UserError
 from ..families import build_model as build_family_model
-from ..families.sampled import CONTINUOUS
+from .sampled import CONTINUOUS
 from ..families.model import BuiltModel, GeneratedFunction, Step, compose, tracking_gains
 from ..spec.laws import LawDeclaration
 from ..spec.outputs import PARAMS

@@ -35,7 +35,7 @@ import numpy as np
 from ..errors import Location, UserError
 from ..families import build_model
 from ..families.model import BuiltModel
-from ..families.sampled import CONTINUOUS
+from ..laws.sampled import CONTINUOUS
 from ..spec.experiment import Experiment
 from ..spec.perturbation import PlantSpec, uncertain_plant_spec
 from ..spec.robot import Tree

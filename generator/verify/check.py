@@ -29,7 +29,7 @@ import numpy as np
 from ..emit.codegen import RenderedOutput, render
 from ..errors import printable
 from ..families.model import BuiltModel
-from ..families.sampled import CONTINUOUS
+from ..laws.sampled import CONTINUOUS
 from ..families.samples import arguments, evaluate
 from ..progress import bar
 from ..spec.files import escaping_link

@@ -20,7 +20,7 @@ import numpy as np
 
 from ..families.load import LOAD_INPUT
 from ..families.model import BuiltModel
-from ..families.sampled import CONTINUOUS
+from ..laws.sampled import CONTINUOUS
 from ..linearize.engine import ControlAffineSystem, OutputBlock, linearize
 from ..spec.outputs import PARAMS
 from ..spec.sampling import Sampler

@@ -12,7 +12,7 @@ import numpy as np
 
 from ..families.load import LOAD_INPUT
 from ..families.model import BuiltModel, tracking_gains
-from ..families.sampled import CONTINUOUS
+from ..laws.sampled import CONTINUOUS
 from ..families.samples import GUESS_OFFSET
 from ..spec.outputs import PARAMS, jet_names
 from ..spec.sampling import Sampler

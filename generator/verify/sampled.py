@@ -1,6 +1,6 @@
 """Check of the sampled-data `controller` on compiled code: it is `controller_continuous` evaluated
 at the one-step prediction x + (T/2) dynamics(x, controller_continuous(x, J)) with the jets J
-shifted by T/2 along their Taylor series (`families.sampled.shifted`, T = 1 / control rate),
+shifted by T/2 along their Taylor series (`laws.sampled.shifted`, T = 1 / control rate),
 composed here from the compiled functions themselves (a compensated law predicts by
 dynamics_load at its tau_ext_hat)."""
 
@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from ..families.load import LOAD_INPUT
 from ..families.model import BuiltModel
-from ..families.sampled import CONTINUOUS, shifted
+from ..laws.sampled import CONTINUOUS, shifted
 from ..families.samples import arguments
 from ..spec.outputs import PARAMS
 from ..spec.sampling import Sampler

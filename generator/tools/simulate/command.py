@@ -16,7 +16,7 @@ from ...emit.writer import claim, write_recorded
 from ...errors import Location, UserError
 from ...laws import build_model
 from ...families.modes import rate_warning
-from ...families.sampled import CONTINUOUS, continuous_only, with_sampled_controller
+from ...laws.sampled import CONTINUOUS, continuous_only, with_sampled_controller
 from ...progress import bar
 from ...spec import experiment as experiments
 from ...spec.schema import load_spec, physical_runtime_values

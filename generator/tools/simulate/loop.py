@@ -12,10 +12,10 @@ import casadi as ca
 import numpy as np
 
 from ...errors import UserError
-from ...families.adaptive import ESTIMATE
+from ...laws.adaptive import ESTIMATE
 from ...families.load import LOAD_INPUT
 from ...families.model import BuiltModel
-from ...families.sampled import CONTINUOUS
+from ...laws.sampled import CONTINUOUS
 from ...spec.experiment import STIFFNESS_KEY, Experiment
 from ...spec.outputs import PARAMS, component_names, jet_names
 from ...verify.ccompile import Library

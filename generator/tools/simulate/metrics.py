@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ...families.adaptive import ESTIMATE
+from ...laws.adaptive import ESTIMATE
 from ...spec.experiment import STIFFNESS_KEY, Experiment
 from .plant import PLANT_TOLERANCE
 

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from ...emit.writer import write_recorded
-from ...families.adaptive import ESTIMATE
+from ...laws.adaptive import ESTIMATE
 from ..table import table_text
 from .metrics import Result, summary
 

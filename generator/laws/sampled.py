@@ -31,8 +31,8 @@ from math import factorial
 import casadi as ca
 
 from ..spec.outputs import PARAMS
-from .load import LOAD_INPUT
-from .model import BuiltModel, GeneratedFunction, Step, compose
+from ..families.load import LOAD_INPUT
+from ..families.model import BuiltModel, GeneratedFunction, Step, compose
 
 
 def shifted(jets: dict[str, list], h: float) -> dict[str, list]:
@@ -113,7 +113,7 @@ def with_sampled_controller(model: BuiltModel, rate: float) -> BuiltModel:
     functions: list[GeneratedFunction] = []
     for g in continuous_only(model).functions:
         functions += [renamed(g, CONTINUOUS)] if g.name == "controller" else [g]
-    staged = dataclasses.replace(model, functions=tuple(functions),
+    staged = dataclasses.replace(model, functions=_recalled(tuple(functions), {"controller": CONTINUOUS}),
                                  spec=dataclasses.replace(model.spec, control_rate=rate))
     law = sampled_controller(staged, rate)
     return dataclasses.replace(staged, functions=tuple(
@@ -124,5 +124,16 @@ def continuous_only(model: BuiltModel) -> BuiltModel:
     """The model as its family built it: `controller` the continuous law, no sampled one."""
     if not model.has(CONTINUOUS):
         return model
-    return dataclasses.replace(model, functions=tuple(renamed(g, "controller") if g.name == CONTINUOUS else g
-                                                      for g in model.functions if g.name != "controller"))
+    functions = tuple(renamed(g, "controller") if g.name == CONTINUOUS else g
+                      for g in model.functions if g.name != "controller")
+    return dataclasses.replace(model, functions=_recalled(functions, {CONTINUOUS: "controller"}))
+
+
+def _recalled(functions: tuple[GeneratedFunction, ...], renames: dict[str, str]) -> tuple[GeneratedFunction, ...]:
+    """The composed functions' calls of a renamed body (a law built on the continuous one, robust_fl) pointed at
+    its new name and Function (the same math: `renamed`)."""
+    bodies = {g.name: g.function for g in functions}
+    def step(s: Step) -> Step:
+        return dataclasses.replace(s, callee=renames[s.callee], function=bodies[renames[s.callee]]) \
+            if s.callee in renames else s
+    return tuple(dataclasses.replace(g, steps=tuple(step(s) for s in g.steps)) if g.steps else g for g in functions)

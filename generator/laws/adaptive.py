@@ -23,8 +23,8 @@ import casadi as ca
 from ..dynamics.rigid_dynamics import rigid_dynamics
 from ..spec.outputs import PARAMS
 from ..spec.schema import ModelSpec
-from .model import BuiltModel, GeneratedFunction, make_function
-from .regressors import affine_part
+from ..families.model import BuiltModel, GeneratedFunction, make_function
+from ..families.regressors import affine_part
 
 ESTIMATE = "params_hat"  # what a run records of the estimate
 
