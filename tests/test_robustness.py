@@ -52,7 +52,7 @@ def test_a_corner_run_is_the_c_loop_of_simulate(tmp_path, capsys):
     from vsagen.spec.schema import load_spec
     from vsagen.spec.uncertainty import merge_uncertainty
     spec = load_spec(PLANAR)
-    plant = uncertain_plant_spec(spec, merge_uncertainty(spec, {"mass": 0.1}))
+    plant = uncertain_plant_spec(spec, merge_uncertainty(spec, {"mass": 0.1, "stiffness": 0.0, "motor_inertia": 0.0}))
     corner = uncertainty_samples(plant, 6, 3)[3]
     assert list(corner.values[list(plant.uncertain)]) == [1.1, 1.1]
     rows = np.loadtxt(tmp_path / "r" / "planar2_elastic_robustness_runs.csv", delimiter=",", skiprows=1)

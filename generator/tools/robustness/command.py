@@ -104,8 +104,8 @@ def _law_model(args, spec, experiment):
 
 def _margins(model, experiment, uncertainty, laws) -> tuple[dict, str | None]:
     """The margins of the laws for the uncertain quantities (`tools.margins`), or why there are none."""
-    names = tuple(key for key in uncertainty.as_dict() if key != "params") + tuple(
-        f"params.{name}" for name, _ in uncertainty.params)
+    names = tuple(key for key, width in uncertainty.as_dict().items() if key != "params" and width) + tuple(
+        f"params.{name}" for name, (lo, hi) in uncertainty.params if lo < hi)  # (a zero width: not uncertain)
     why = refusal(model, experiment)
     if why is None:
         try:
