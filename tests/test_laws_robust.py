@@ -1,4 +1,5 @@
-"""The laws stage's composite and robust_fl laws (DESIGN 9.2): their gains, identities, refusals and checks."""
+"""The laws stage's composite and robust_fl laws (DESIGN 9.2): their gains, identities, refusals and checks; passivity's
+gains held to the coupled loop."""
 
 from __future__ import annotations
 
@@ -156,3 +157,34 @@ def test_robust_fl_needs_an_uncertainty_or_a_rho(tmp_path, capsys):
     path.write_text(mutate(text, LAWS_LINE, LAWS_LINE + "\n  gains: {robust_fl: {rho: 1000, epsilon: 10}}"),
                     encoding="utf-8")
     assert main(["build", str(path), "-o", str(tmp_path / "g")]) == 0
+
+
+def test_passivity_gains_are_held_to_the_coupled_loop(tmp_path):
+    """An imported UR10 (light wrist links against heavy motors): the per-joint placement alone leaves the coupled
+    loop at the design configuration unstable (a growing mode); the law halves ω₁ until every mode of the sampled
+    loop decays within 1 s, says so in its rule, and tracks the nominal experiment."""
+    from oracles import robots_dir
+    from vsagen.cli import main
+    from vsagen.laws import build_model, passivity
+    from vsagen.laws.gains import linearization, two_mass
+    from vsagen.laws.motor_side import motor_side
+    from vsagen.spec.schema import load_spec
+    path = tmp_path / "ur10.yaml"
+    assert main(["import-urdf", str(robots_dir() / "ur_description/urdf/ur10_robot.urdf"), "--family", "elastic",
+                 "-o", str(path)]) == 0
+    text = path.read_text(encoding="utf-8")
+    path.write_text(text.replace("\ncontrol:\n", "\ncontrol:\n  laws: [feedback_linearization, passivity]\n", 1),
+                    encoding="utf-8")
+    model = build_model(load_spec(path))
+    law = _law(model, "passivity")
+    assert "halved 1x for the coupled loop" in dict(law.rules)["kt"]
+    side = motor_side(model)
+    a, b = linearization(model, side)
+    joint = two_mass(model, side)[0]
+    damping = -joint.inertia * np.diag(a[3 * 6:, 3 * 6:])
+    slow = 2 * np.array(model.spec.gains.coefficients[0]) ** 0.25
+    unhalved = passivity._placed(joint, damping, slow)
+    assert passivity.coupled_decay(a, b, 1000.0, unhalved, joint.spring) < 0
+    gains = {key: np.array(values) for key, values in law.gains}
+    assert passivity.coupled_decay(a, b, 1000.0, gains, joint.spring) >= 1.0
+    assert main(["simulate", str(path), "--law", "passivity", "--no-plots", "--quiet", "-o", str(tmp_path / "s")]) == 0

@@ -14,8 +14,15 @@ motor B, spring K, motor damping D, at rest at the design configuration) on
 
 with the elastic mode damped, not moved (ω₂ = √(K (1/m + 1/B)), ζ₂ = 0.7) and the slow pair at twice the
 tracking poles' magnitude (ω₁ = 2 P₀^(1/r), ζ₁ = 1), lowered per joint until 1 + K_T ≥ 1/2 (B_θ ≤ 2B:
-a negative B_θ would cancel the spring, the fragility of feedback linearization). Measured on the
-Panda, the UR5 and the planar arm under ±20 % mass, ±10 % stiffness and motor inertia.
+a negative B_θ would cancel the spring, the fragility of feedback linearization). The placement is per
+joint; the arm couples them. So the gains are then held to the coupled loop: the model's linearization at
+rest at the design configuration (under the zero-order hold at the rate, when one is known) closed by the
+law's linear part δu = −K_P δθ − K_D δθ̇ − K_T K (δθ − δq) − K_S K (δθ̇ − δq̇) must have every mode decay
+with a time constant under DECAY s; ω₁ is halved (at most HALVINGS times) until it does, else the law is
+refused. An imported UR10 (wrist links of 5e-4 kg m² against motors of 0.18) needs one halving: its
+placed K_T of 393 made the coupled loop unstable (a pole at +15 1/s, 1.3 rad of error on the nominal
+plant). Measured on the Panda, the UR5 and the planar arm under ±20 % mass, ±10 % stiffness and motor
+inertia (their placed gains pass the coupled test unchanged).
 """
 
 from __future__ import annotations
@@ -28,11 +35,13 @@ from ..families.model import BuiltModel, GeneratedFunction, Step, compose
 from ..spec.laws import LawDeclaration
 from ..spec.outputs import PARAMS
 from .gains import linearization, two_mass
+from .riccati import zoh
 from .law import channel_bound, saturated
 from .motor_side import MotorSide
 from .pd import reference_guards
 
 ZETA_ELASTIC, ZETA_SLOW, SLOW_FACTOR, MIN_INERTIA_SCALE = 0.7, 1.0, 2.0, 0.5
+DECAY, HALVINGS = 1.0, 8
 GAINS = ("kp", "kd", "kt", "ks")
 EQUATION = ("u = sat(tau_d + K_P (theta_d - theta) + K_D (dtheta_d - dtheta) + K_T (tau_J_d - tau_J) + K_S (dtau_J_d - "
             "dtau_J)), tau_J = link_force(x)")
@@ -75,20 +84,51 @@ def _placed(joint, damping: np.ndarray, slow: np.ndarray) -> dict[str, np.ndarra
     raise ValueError("no slow pair keeps the motor inertia the loop sees positive")
 
 
+def coupled_decay(a: np.ndarray, b: np.ndarray, rate: float | None, gains: dict, spring: np.ndarray) -> float:
+    """The slowest decay rate (1/s) of the coupled linearized loop closed by the law's linear part (the module's
+    δu; sampled by the zero-order hold at `rate` when given): min over modes of −Re λ (continuous) or
+    −ln|λ| / T (sampled); negative when a mode grows."""
+    feedback = np.hstack([np.diag(-gains["kt"] * spring), np.diag(-gains["ks"] * spring),
+                          np.diag(gains["kp"] + gains["kt"] * spring), np.diag(gains["kd"] + gains["ks"] * spring)])
+    if rate is None:
+        return float(-np.max(np.linalg.eigvals(a - b @ feedback).real))
+    ad, bd = zoh(a, b, 1.0 / rate)
+    radius = float(np.max(np.abs(np.linalg.eigvals(ad - bd @ feedback))))
+    return -np.log(radius) * rate if radius > 0 else float("inf")
+
+
+def _held_to_the_arm(model: BuiltModel, side: MotorSide, joint, damping, slow, declared) -> tuple[dict, int]:
+    """The placed gains and the halvings of ω₁ after which the coupled loop decays faster than 1/DECAY."""
+    a, b = linearization(model, side)
+    given = {key: np.array(declared.gain(key)) for key in GAINS if declared.gain(key)}
+    for halvings in range(HALVINGS + 1):
+        try:
+            placed = _placed(joint, damping, slow / 2 ** halvings)
+        except ValueError as exc:
+            raise UserError(f"the law passivity on {model.spec.name}: {exc}", declared.location) from None
+        if coupled_decay(a, b, model.spec.control_rate, placed | given, joint.spring) >= 1 / DECAY:
+            return placed, halvings
+    raise UserError(f"the law passivity on {model.spec.name}: no slow pair (w1 down to 1/{2 ** HALVINGS} of the rule's) "
+                    f"makes the coupled loop at the design configuration decay within {DECAY:g} s", declared.location,
+                    "Give control.gains.passivity (kp, kd, kt, ks), or leave passivity out of control.laws.")
+
+
 def passivity_gains(model: BuiltModel, side: MotorSide, declared: LawDeclaration) -> tuple[tuple, tuple]:
-    """The four gains per joint (given, or placed) and their rules."""
+    """The four gains per joint (given, or placed and held to the coupled loop) and their rules."""
     joint = two_mass(model, side)[0]
     a, _ = linearization(model, side)
     c = side.channels[0]
     damping = -joint.inertia * np.diag(a[c.rate:c.rate + c.size, c.rate:c.rate + c.size])
     coefficients = model.spec.gains.coefficients
     slow = SLOW_FACTOR * np.array(coefficients[0]) ** (1 / len(coefficients))
-    try:
-        placed = _placed(joint, damping, slow)
-    except ValueError as exc:
-        raise UserError(f"the law passivity on {model.spec.name}: {exc}", declared.location) from None
+    if all(declared.gain(key) for key in GAINS):
+        placed = {key: np.array(declared.gain(key)) for key in GAINS}
+        halvings = 0
+    else:
+        placed, halvings = _held_to_the_arm(model, side, joint, damping, slow, declared)
+    halved = f", halved {halvings}x for the coupled loop to decay within {DECAY:g} s" if halvings else ""
     rule = ("placed: (s^2 + 2 s w1 + w1^2)(s^2 + 1.4 w2 s + w2^2), w2 = sqrt(K (1/M_ii + 1/B)), w1 = 2 x the "
-            "tracking poles' magnitude (lowered until 1 + K_T >= 0.5)")
+            f"tracking poles' magnitude (lowered until 1 + K_T >= 0.5{halved})")
     gains = tuple((key, declared.gain(key) or tuple(float(v) for v in placed[key])) for key in GAINS)
     return gains, tuple((key, "given" if declared.gain(key) else rule) for key in GAINS)
 
