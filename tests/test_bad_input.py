@@ -608,6 +608,27 @@ def test_runtime_formula_held_to_the_door_over_the_checked_range(tmp_path, capsy
     run_bad(tmp_path, capsys, text, line=line_of(text, 'mass: "('), field="links[1].mass", contains=(reason,))
 
 
+ELASTIC_MODEL = (ROOT / "models" / "planar2_elastic.yaml").read_text(encoding="utf-8")
+
+
+@pytest.mark.parametrize("base, old, new, needle, field, reason", [
+    (RIGID, "mass: m2", "mass: 'm2 - 1.0'", "mass: 'm2", "links[1].mass", "mass must be positive, found -0.25 at m2 = 0.75"),
+    (RIGID, "inertia: {ixx: 1.0e-4, iyy: I2, izz: I2}", "inertia: {ixx: 1.0e-4, iyy: '2*I2*(m2 - 1.0)', izz: '2*I2*(m2 - 1.0)'}",
+     "iyy: '2*I2", "links[1].inertia", "the inertia tensor must stay positive semidefinite with a + b >= c"),
+    (RIGID, "damping: d2}", "damping: 'd2*(m2 - 1.0)'}", "damping: 'd2", "links[1].joint.damping",
+     "joint damping must not be negative, found -0.025 at m2 = 0.75"),
+    (ELASTIC_MODEL, "stiffness: [800.0, 500.0]      # N m/rad", "stiffness: [800.0, '500*(m2 - 1.0)']",
+     "stiffness: [800", "elastic.stiffness", "stiffness must be positive for every joint, found [800, -125] at m2 = 0.75"),
+])
+def test_runtime_formula_held_to_the_physical_rule_over_the_checked_range(tmp_path, capsys, base, old, new, needle,
+                                                                          field, reason):
+    """The fourth outside re-run of issue 43 (M2): a field's physical rule (a positive mass and stiffness, a
+    positive semidefinite inertia, a non-negative damping) held at the nominal runtime parameters only, so
+    `mass: m2 - 1.0` (0.5 at m2 = 1.5, -0.25 at 0.75) built. The rule now holds over the checked range."""
+    text = mutate(base, old, new)
+    run_bad(tmp_path, capsys, text, line=line_of(text, needle), field=field, contains=(reason,))
+
+
 def test_runtime_formula_in_range_is_accepted(tmp_path):
     """A formula of a runtime parameter that stays sane over the range is a plain model: (m2 - 0.5)**2."""
     from generator.spec.schema import load_spec

@@ -125,13 +125,35 @@ class Scope:
         if sane.all():
             return
         bad = int(np.argmin(sane))
-        shown_at = ", ".join(f"{s} = {p:g}" for (s, _), p in list(zip(used, points[bad]))[:8])
-        where = (f"at {shown_at}{', ...' if len(used) > 8 else ''} (the checks sample each runtime parameter at its "
-                 f"nominal value times [{CHECKED_SCALE[0]:g}, {CHECKED_SCALE[1]:g}])")
+        where = _where([s for s, _ in used], points[bad])
         if not math.isfinite(values[bad]):
             raise node.error(f"expression '{shown}' evaluates to {values[bad]} {where}",
                              "Keep the formula finite over that range.")
         node.sane(float(values[bad]), f"the value of '{shown}' {where}")
+
+    def range_values(self, exprs) -> tuple[list[Symbol], np.ndarray, np.ndarray] | None:
+        """The expressions at the points `_check_over_range` samples (the runtime parameters they read, each at its
+        nominal value times CHECKED_SCALE): (those parameters, the points, values per point and expression), or
+        None when no expression reads one (its value at the defaults is all there is to check)."""
+        free = set().union(*(e.free_symbols for e in exprs if not isinstance(e, float)))
+        used = [(s, v) for s, v in self.runtime if s in free]
+        if not used:
+            return None
+        points = np.array([v for _, v in used]) * _range_points(len(used))
+        symbols = [s for s, _ in used]
+        return symbols, points, _values_at(list(exprs), symbols, points).reshape(len(points), len(exprs))
+
+    def hold_over_range(self, node: Node, exprs, rule, what: str) -> None:
+        """`rule(values) -> bool` (a point's values of `exprs`) holds at every point of `range_values`; else the
+        field's error names `what` and the point."""
+        sampled = self.range_values(exprs)
+        if sampled is None:
+            return
+        symbols, points, values = sampled
+        for k, row in enumerate(values):
+            if not rule(row):
+                raise node.error(f"{what}, found {_shown(row)} {_where(symbols, points[k])}",
+                                 "Keep the formula physical over that range, or narrow its parameters' use.")
 
     def number(self, node: Node) -> float:
         """The numeric value of a field, runtime parameters at their defaults."""
@@ -148,13 +170,27 @@ class Scope:
         return value_at(expr, dict(self.runtime))
 
 
-def _values_at(expr: Expr, symbols: list[Symbol], points: np.ndarray) -> np.ndarray:
-    """`expr` at every row of `points` (values of `symbols`) in double precision: converted to CasADi once and
-    evaluated for all rows in one call (a formula over 990 parameters at its 2,000 points: milliseconds)."""
+def _where(symbols: list[Symbol], point: np.ndarray) -> str:
+    shown_at = ", ".join(f"{s} = {p:g}" for s, p in list(zip(symbols, point))[:8])
+    return (f"at {shown_at}{', ...' if len(symbols) > 8 else ''} (the checks sample each runtime parameter at its "
+            f"nominal value times [{CHECKED_SCALE[0]:g}, {CHECKED_SCALE[1]:g}])")
+
+
+def _shown(row: np.ndarray) -> str:
+    return f"{row[0]:g}" if row.size == 1 else "[" + ", ".join(f"{v:g}" for v in row) + "]"
+
+
+def _values_at(expr, symbols: list[Symbol], points: np.ndarray) -> np.ndarray:
+    """`expr` (one expression, or a list of them) at every row of `points` (values of `symbols`) in double
+    precision: converted to CasADi once and evaluated for all rows in one call (a formula over 990 parameters
+    at its 2,000 points: milliseconds); a list gives the values point by point, expression by expression."""
     import casadi as ca
     sx = ca.SX.sym("p", len(symbols))
-    function = ca.Function("formula", [sx], [to_casadi(expr, {s: sx[k] for k, s in enumerate(symbols)})])
-    return np.array(function.map(len(points))(points.T)).ravel()
+    subs = {s: sx[k] for k, s in enumerate(symbols)}
+    exprs = expr if isinstance(expr, list) else [expr]
+    out = ca.vertcat(*[ca.SX(e) if isinstance(e, float) else to_casadi(e, subs) for e in exprs])
+    function = ca.Function("formula", [sx], [out])
+    return np.array(function.map(len(points))(points.T)).T.ravel()
 
 
 def _range_points(count: int) -> np.ndarray:
@@ -184,7 +220,9 @@ def per_joint_exprs(scope: Scope, fields: dict[str, Node], key: str, n: int, pos
     if extra:
         return exprs
     values = [scope.at_defaults(e) for e in exprs]
+    rule = "positive" if positive else "non-negative"
     if any(v <= 0 if positive else v < 0 for v in values):
-        rule = "positive" if positive else "non-negative"
         raise item.error(f"{key} must be {rule} for every joint, found {values}")
+    scope.hold_over_range(item, exprs, (lambda row: bool(np.all(row > 0))) if positive else
+                          (lambda row: bool(np.all(row >= 0))), f"{key} must be {rule} for every joint")
     return exprs

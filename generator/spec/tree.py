@@ -69,6 +69,8 @@ def _joint(scope: Scope, node: Node, numeric_origin: bool) -> Joint:
     damping = scope.expr(fields["damping"]) if "damping" in fields else 0.0
     if "damping" in fields and scope.at_defaults(damping) < 0:
         raise fields["damping"].error("joint damping must not be negative")
+    if "damping" in fields:
+        scope.hold_over_range(fields["damping"], (damping,), lambda row: row[0] >= 0, "joint damping must not be negative")
     return Joint(name, kind, tuple(float(a) for a in axis / norm), xyz, rpy, damping)
 
 
@@ -84,7 +86,23 @@ def _link(scope: Scope, fields: dict[str, Node], name: str, parent: int, joint: 
     value = scope.at_defaults(mass)
     where = fields.get("inertia") or fields.get("mass") or fields["joint"]
     inertia_checks(fields["mass"] if value < 0 or (value == 0 and not fixed) else where, value, tensor, fixed)
+    if "mass" in fields:
+        scope.hold_over_range(fields["mass"], (mass,), lambda row: row[0] > 0 or (fixed and row[0] == 0),
+                              f"mass must be {'non-negative' if fixed else 'positive'}")
+    scope.hold_over_range(where, (mass,) + inertia, lambda row: _physical(row, fixed),
+                          "the inertia tensor must stay positive semidefinite with a + b >= c over the runtime "
+                          "parameters' range: m, ixx, iyy, izz, ixy, ixz, iyz")
     return Link(name, parent, joint, mass, com, inertia, where.location)
+
+
+def _physical(row: np.ndarray, fixed: bool) -> bool:
+    """`inertia_checks`' rule at one point: (m, ixx, iyy, izz, ixy, ixz, iyz)."""
+    m, ixx, iyy, izz, ixy, ixz, iyz = row
+    if m < 0 or (m == 0 and not fixed):
+        return False
+    a, b, c = np.linalg.eigvalsh(np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]]))
+    tol = 1e-12 * max(abs(c), abs(a))
+    return a >= -tol and a + b >= c - tol
 
 
 def tree(scope: Scope, links_node: Node, gravity_node: Node | None, frames_node: Node | None = None) -> Tree:
