@@ -635,3 +635,34 @@ def test_runtime_formula_in_range_is_accepted(tmp_path):
     path = tmp_path / "model.yaml"
     path.write_text(mutate(RIGID, "mass: m2", "mass: '(m2-0.5)**2'"), encoding="utf-8")
     assert [value for _, value in load_spec(path).runtime_parameters] == [1.5]
+
+
+def test_a_rounding_residue_is_the_zero_it_means(tmp_path):
+    """Issue 43's fourth re-run (low): '0.1 + 0.2 - 0.3' is 5.6e-17 in double precision and was refused as a
+    magnitude outside [1e-15, 1e15]; a residue within 16 ulps of the sum's largest term is 0, a tiny value that
+    is not a cancellation (1e-10 - 1.0000001e-10 = -1e-17) is still refused."""
+    from generator.spec.schema import load_spec
+    path = tmp_path / "model.yaml"
+    path.write_text(mutate(RIGID, "  d2: 0.1", '  d2: "0.1 + 0.2 - 0.3"'), encoding="utf-8")
+    assert [float(link.joint.damping) for link in load_spec(path).robot.links][1] == 0.0
+    path.write_text(mutate(RIGID, "  d2: 0.1", '  d2: "0.1 + m1 - m1 + 0.2 - 0.3 + 0.05"'), encoding="utf-8")
+    assert abs(float(load_spec(path).robot.links[1].joint.damping) - 0.05) < 1e-15
+
+
+def test_tiny_difference_that_is_no_rounding_is_refused(tmp_path, capsys):
+    text = mutate(RIGID, "  d2: 0.1", '  d2: "1e-10 - 1.0000001e-10"')
+    run_bad(tmp_path, capsys, text, line=line_of(text, "d2: \"1e-10"), contains=("is -1e-17, outside the supported",))
+
+
+def test_a_name_that_yaml_reads_as_a_boolean(tmp_path, capsys):
+    """A parameter named on (yes, no, off) is the boolean true to YAML 1.1: the message says so and how to quote it."""
+    text = mutate(RIGID, "  d2: 0.1", "  d2: 0.1\n  on: 0.3")
+    run_bad(tmp_path, capsys, text, line=line_of(text, "  on: 0.3"),
+            contains=("'on' reads as the boolean true in YAML", "Quote it ('on')"))
+
+
+def test_an_unknown_key_is_shown_cut(tmp_path, capsys):
+    """A 1,000-character unknown key is named by its first 40 characters, in the message and the field path."""
+    text = mutate(RIGID, "gravity:", "x" * 1000 + ": 1\ngravity:")
+    message = run_bad(tmp_path, capsys, text, contains=("unknown key '" + "x" * 40 + "…'",))
+    assert "x" * 41 not in message

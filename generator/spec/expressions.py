@@ -100,6 +100,27 @@ _HINTS = {
 }
 
 
+
+ROUNDING = 16 * 2.0 ** -52  # a sum of numbers this small against its largest term is their rounding: 0.1 + 0.2 - 0.3
+
+
+def _sum(first: sympy.Expr, terms: list) -> sympy.Expr:
+    """first + Σ terms as one sympy Add, the numbers among them folded with a rounding residue taken as the 0 it is
+    (0.1 + 0.2 - 0.3 is 5.6e-17 in double precision; the door would refuse that magnitude, not the 0 meant)."""
+    sympy = sympy_module()
+    parts = [first, *terms]
+    numbers = [t for t in parts if t.is_number and not t.is_Rational]
+    if numbers:
+        folded = sympy.Add(*numbers) + sympy.Add(*[t for t in parts if t.is_number and t.is_Rational])
+        try:
+            largest = max(abs(numeric_value(t)) for t in parts if t.is_number)
+            if folded.is_number and abs(numeric_value(folded)) <= ROUNDING * largest:
+                folded = sympy.Integer(0)
+        except ExpressionError:  # (not real: the caller's checks name it)
+            pass
+        parts = [t for t in parts if not t.is_number] + [folded]
+    return sympy.Add(*parts)
+
 class ExpressionError(ValueError):
     """An expression that is not in the accepted language; the message says why."""
 
@@ -192,9 +213,9 @@ class _Builder:
                     terms.append(right if isinstance(link.op, ast.Add) else -right)
                     continue
                 if terms:
-                    result, terms = sympy_module().Add(result, *terms), []
+                    result, terms = _sum(result, terms), []
                 result = _BINARY[type(link.op)](result, right)
-            return sympy_module().Add(result, *terms) if terms else result
+            return _sum(result, terms) if terms else result
         if isinstance(node, ast.Call):
             return self.call(node, depth)
         kind = type(node.op).__name__ if isinstance(node, (ast.BinOp, ast.UnaryOp)) else type(node).__name__

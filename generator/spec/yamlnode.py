@@ -38,6 +38,13 @@ _SEQ_TAG = _CORE + "seq"
 _IMPLICIT_TAGS = {_CORE + t for t in ("timestamp", "merge", "value")}  # what a plain scalar may resolve to
 
 
+KEY_SHOWN = 40  # characters of an unknown key in a message and its field path
+
+
+def _capped(key: str) -> str:
+    return key if len(key) <= KEY_SHOWN else key[:KEY_SHOWN] + "…"
+
+
 def quoted(value) -> str:
     """`value` for a message: a string cut to SHOWN characters (the text of an unknown file is not echoed)."""
     if isinstance(value, str) and len(value) > SHOWN:
@@ -83,11 +90,11 @@ class Node:
         for key_raw, value_raw in self.raw.value:
             key = Node(key_raw, self.file, self.path).string()
             if key in out:
-                raise self._child(key_raw, key).error(f"duplicate key '{key}'")
+                raise self._child(key_raw, _capped(key)).error(f"duplicate key '{_capped(key)}'")
             if key not in allowed:
-                close = difflib.get_close_matches(key, allowed, n=1)
+                close = difflib.get_close_matches(key[:KEY_SHOWN], allowed, n=1)
                 hint = f"Did you mean '{close[0]}'?" if close else f"Allowed keys: {', '.join(allowed)}."
-                raise self._child(key_raw, key).error(f"unknown key '{key}'", hint)
+                raise self._child(key_raw, _capped(key)).error(f"unknown key '{_capped(key)}'", hint)
             out[key] = self._child(value_raw, key)
         missing = [k for k in required if k not in out]
         if missing:
@@ -128,6 +135,9 @@ class Node:
 
     def string(self) -> str:
         value = self.scalar()
+        if isinstance(value, bool) and isinstance(self.raw, yaml.ScalarNode) and self.raw.style is None:
+            raise self.error(f"'{self.raw.value}' reads as the boolean {str(value).lower()} in YAML (1.1's yes, no, on "
+                             f"and off too), not as a name", f"Quote it ('{self.raw.value}') or choose another name.")
         if not isinstance(value, str):
             raise self.error(f"expected a string, found {quoted(value)}")
         return value
