@@ -283,3 +283,23 @@ def test_force_never_replaces_a_fifo_or_device(tmp_path):
         with pytest.raises(UserError, match="not a regular file"):
             write_file("text", device, force=True)
         assert stat.S_ISCHR(os.lstat(device).st_mode)
+
+
+def test_a_fifo_is_named_what_it_is_without_force_too(tmp_path, capsys):
+    """identify -o FIFO said 'FIFO: FIFO exists; pass --force' (and --force then refused it): a FIFO is refused as
+    what it is with or without --force, an existing file names its path once; a FIFO as identify's log is 'not a
+    regular file', not 'no such file'."""
+    from vsagen.cli import main
+    from vsagen.emit.writer import write_file
+    from vsagen.errors import UserError
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    with pytest.raises(UserError, match="not a regular file"):
+        write_file("text", fifo)
+    existing = tmp_path / "file.txt"
+    existing.write_text("mine")
+    with pytest.raises(UserError) as error:
+        write_file("text", existing)
+    assert error.value.message == "the file exists; pass --force to overwrite it" and existing.read_text() == "mine"
+    assert main(["identify", str(ROOT / "models" / "planar2_rigid.yaml"), str(fifo)]) == 2
+    assert "pipe: not a regular file (a directory, FIFO or device)" in capsys.readouterr().err

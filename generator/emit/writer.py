@@ -264,13 +264,13 @@ def write_file(text: str | bytes, path: Path, force: bool = False) -> None:
     disk or any other OS error is a message naming `path`; the old file stays as it was."""
     path = Path(os.path.abspath(path))
     if path.is_symlink() or path.exists():
-        if not force:
-            raise UserError(f"{path} exists; pass --force to overwrite it", Location(str(path)))
-        if path.is_dir():
+        if path.is_dir() and not path.is_symlink():
             raise UserError("output path is a directory", Location(str(path)))
         if not path.is_symlink() and not path.is_file():
             raise UserError("output path is not a regular file (a device, FIFO or socket): never replaced",
                             Location(str(path)))
+        if not force:
+            raise UserError("the file exists; pass --force to overwrite it", Location(str(path)))
     _refuse_symlinks(path.parent)
     with _locked_parent(path):
         descriptor, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".vsagen-tmp", dir=path.parent)

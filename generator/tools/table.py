@@ -62,7 +62,7 @@ def read_annotated(path: Path) -> tuple[dict[str, np.ndarray], tuple[str, ...]]:
     """`read_table`'s columns and the notes above the header (e.g. simulate's `diverged: …`). The rows
     stay bytes for numpy's parser (a str of them, and a StringIO, would hold 4 bytes per character)."""
     if not path.is_file():
-        raise UserError(f"{path}: no such file")
+        raise UserError(f"{path}: {'not a regular file (a directory, FIFO or device)' if path.exists() else 'no such file'}")
     data = read_input(path, MAX_CSV_BYTES, "CSV table").removeprefix(b"\xef\xbb\xbf")  # UTF-8's byte-order mark
     notes, data, skipped = _notes(data)
     line, _, rest = data.partition(b"\n")
