@@ -185,3 +185,26 @@ def test_a_stiff_plant_is_refused_by_the_rk4_budget(tmp_path, capsys):
         assert main(argv) == 2
         err = capsys.readouterr().err
         assert "RK4 substeps" in err and "beyond the budget of" in err and "Traceback" not in err, err
+
+
+def test_the_local_cluster_closes_with_the_dask_loggers_muted(monkeypatch):
+    """M5 of issue 43's fourth re-run: a worker's heartbeat racing the close logged a CommClosedError traceback at
+    exit 0. While the client and cluster close, this process's distributed, tornado and asyncio loggers are at
+    CRITICAL; after, their levels are what they were."""
+    import logging
+
+    import distributed
+    from vsagen.tools.robustness.engine import SHUTDOWN_LOGGERS, client
+    seen = {}
+    original = distributed.Client.__exit__
+
+    def exiting(self, *args):
+        seen.update({name: logging.getLogger(name).getEffectiveLevel() for name in SHUTDOWN_LOGGERS})
+        return original(self, *args)
+    monkeypatch.setattr(distributed.Client, "__exit__", exiting)
+    before = {name: logging.getLogger(name).level for name in SHUTDOWN_LOGGERS}
+    with client(None, 1) as (dask_client, engine):
+        assert engine.workers == 1 and dask_client.submit(abs, -2).result() == 2
+        assert logging.getLogger("distributed").getEffectiveLevel() < logging.CRITICAL  # (Dask mutes tornado itself)
+    assert seen == {name: logging.CRITICAL for name in SHUTDOWN_LOGGERS}
+    assert {name: logging.getLogger(name).level for name in SHUTDOWN_LOGGERS} == before

@@ -39,6 +39,28 @@ class Engine:
                 "runs_per_s": round(self.runs_per_s, 3)}
 
 
+SHUTDOWN_LOGGERS = ("distributed", "tornado", "asyncio")
+
+
+@contextmanager
+def _quiet_shutdown():
+    """A `mute()` that puts this process's Dask, tornado and asyncio loggers at CRITICAL, called when the runs are
+    done (or failed) and before the cluster closes, and their levels restored after it closed: a worker's
+    heartbeat racing the close logs a CommClosedError traceback, at exit 0, about nothing that went wrong (the
+    runs' own failures come back through their futures)."""
+    loggers = [logging.getLogger(name) for name in SHUTDOWN_LOGGERS]
+    levels = [logger.level for logger in loggers]
+
+    def mute() -> None:
+        for logger in loggers:
+            logger.setLevel(logging.CRITICAL)
+    try:
+        yield mute
+    finally:
+        for logger, level in zip(loggers, levels):
+            logger.setLevel(level)
+
+
 @contextmanager
 def client(scheduler: str | None, workers: int | None):
     """A Dask client: of a LocalCluster of `workers` processes (default: one per core), or connected to
@@ -47,9 +69,13 @@ def client(scheduler: str | None, workers: int | None):
 
     if scheduler is None:
         count = workers or os.cpu_count() or 1
-        with distributed.LocalCluster(n_workers=count, threads_per_worker=1, processes=True, dashboard_address=None,
-                                      silence_logs=logging.ERROR) as cluster, distributed.Client(cluster) as local:
-            yield local, Engine("local", count)
+        with _quiet_shutdown() as mute, distributed.LocalCluster(
+                n_workers=count, threads_per_worker=1, processes=True, dashboard_address=None,
+                silence_logs=logging.ERROR) as cluster, distributed.Client(cluster) as local:
+            try:
+                yield local, Engine("local", count)
+            finally:
+                mute()
         return
     remote = _connected(scheduler)
     with remote:
