@@ -261,6 +261,7 @@ def test_a_parameter_entering_nonlinearly_is_named(tmp_path, capsys):
     ("t,q1\nx,y\n", "log.csv:2: the value of 't' is not a number"),
     ("# a note\n# another\nt,q1\nx,y\n", "log.csv:4: the value of 't' is not a number"),
     ("t,q1\n", "no rows of numbers after the header"),
+    ("t,q1\n0,0\n# diverged: at sample 3\n0.001,0\n", "log.csv:3: a note line (# ...) after the header"),
     ("t,q1,q2,dq1,dq2,theta1,theta2,dtheta1,q2\n" + "".join(f"{k * 0.001},0,0,0,0,0,0,0,0\n" for k in range(50)),
      "log.csv:1: the header has the column name 'q2' twice"),
     ("t,q1,q2,dq1,dq2,theta1,theta2,dtheta1,dtheta2\n" + "".join(f"{k * 0.001},0,{1e300 if k == 7 else 0},0,0,0,0,0,0\n"

@@ -32,7 +32,7 @@ def _numbers(path: Path, handle, header: list[str], skipped: int) -> np.ndarray:
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("error")  # an empty table is numpy's UserWarning: an error here
-            return np.loadtxt(handle, delimiter=",", ndmin=2)
+            return np.loadtxt(handle, delimiter=",", ndmin=2, comments=None)
     except (ValueError, UserWarning) as exc:
         where = _NUMPY_ROW.search(str(exc))
         if where:
@@ -70,6 +70,10 @@ def read_annotated(path: Path) -> tuple[dict[str, np.ndarray], tuple[str, ...]]:
     header = [name.strip() for name in first.split(",")]
     if len(header) > MAX_COLUMNS:
         raise UserError(f"{path}:{1 + skipped}: {len(header)} columns; at most {MAX_COLUMNS}")
+    note = 0 if rest.startswith(b"#") else rest.find(b"\n#") + 1
+    if rest.startswith(b"#") or note > 0:  # (numpy would skip it as a comment: `# diverged` unread)
+        line_number = 2 + skipped + rest.count(b"\n", 0, note)
+        raise UserError(f"{path}:{line_number}: a note line (# ...) after the header; notes about the run go before it")
     data = _numbers(path, io.BytesIO(rest), header, skipped)
     duplicate = sorted(name for name, count in Counter(header).items() if count > 1)
     if duplicate or "" in header:
