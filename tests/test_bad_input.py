@@ -647,6 +647,9 @@ def test_a_rounding_residue_is_the_zero_it_means(tmp_path):
     assert [float(link.joint.damping) for link in load_spec(path).robot.links][1] == 0.0
     path.write_text(mutate(RIGID, "  d2: 0.1", '  d2: "0.1 + m1 - m1 + 0.2 - 0.3 + 0.05"'), encoding="utf-8")
     assert abs(float(load_spec(path).robot.links[1].joint.damping) - 0.05) < 1e-15
+    for exact, value in (("1e15 + 1 - 1e15", 1.0), ("0.1 + 0.2 - 0.3 + 1e-15", 0.1 + 0.2 - 0.3 + 1e-15)):
+        path.write_text(mutate(RIGID, "  d2: 0.1", f'  d2: "{exact}"'), encoding="utf-8")  # exact in double: kept
+        assert abs(float(load_spec(path).robot.links[1].joint.damping) - value) <= 1e-9 * value, exact
 
 
 def test_tiny_difference_that_is_no_rounding_is_refused(tmp_path, capsys):

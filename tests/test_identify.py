@@ -439,3 +439,15 @@ def test_a_header_of_too_many_columns_is_refused_at_once(tmp_path, capsys):
     log.write_text("t,q1,q2," + ",".join(f"x{k}" for k in range(5000)) + "\n0," + "0," * 5001 + "0\n")
     assert main(["identify", str(ROOT / "models" / "planar2_elastic.yaml"), str(log)]) == 2
     assert "log.csv:1: 5003 columns; at most 4096" in capsys.readouterr().err
+
+
+def test_base_parameters_of_more_parameters_than_equations():
+    """The fifth re-run of issue 43: info and excite crashed (IndexError) past 120 runtime parameters, where their
+    few seeded samples give fewer regressor rows than columns. At most as many columns as rows are independent."""
+    from vsagen.tools.identification.base import base_parameters
+    rng = np.random.default_rng(0)
+    w = rng.standard_normal((3, 8))
+    base = base_parameters(w, tuple(f"p{k}" for k in range(8)))
+    assert len(base.independent) == 3 and not base.absent
+    np.testing.assert_allclose(w[:, list(base.independent)] @ base.beta,
+                               w[:, [j for j in range(8) if j not in base.independent]], atol=1e-12)

@@ -245,6 +245,7 @@ def test_bad_law_declarations(tmp_path, capsys, change, where, message):
     ("planar2_elastic_complete", "the complete design model's law commands"),
     ("planar2_elastic_damped", "integrates a deflection state of its own"),
     ("planar2_elastic_tip", "declared outputs"),
+    ("planar2_antagonistic_viscous", "it has no feedforward function"),
 ])
 def test_a_law_that_does_not_apply_is_refused_with_the_reason(tmp_path, capsys, model, reason):
     """A model a motor-side law does not cover: exit 2 at the law's name in control.laws, saying why."""

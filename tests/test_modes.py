@@ -86,6 +86,9 @@ def test_manifest_and_info_give_the_modes_and_the_rate_rule(capsys):
 def test_build_warns_when_the_experiment_rate_is_below_the_recommended_one(tmp_path, capsys):
     text = (ROOT / "models" / "planar2_elastic.yaml").read_text(encoding="utf-8")
     path = tmp_path / "slow.yaml"
+    # (without the motor-side laws: at 100 Hz no passivity gains stabilize the 20-30 Hz elastic modes, refused)
+    text = mutate(text, "  laws: [feedback_linearization, feedforward_pd, motor_pd, lqr, passivity, composite, robust_fl]",
+                  "  laws: [feedback_linearization, robust_fl]")
     path.write_text(mutate(text, "  rate: 1000\n", "  rate: 100\n"), encoding="utf-8")
     assert main(["build", str(path), "-o", str(tmp_path / "out")]) == 0
     out = capsys.readouterr().out

@@ -12,7 +12,7 @@
 #define PLANAR2_RIGID_OUT_OF_LINE
 #endif
 
-#if !defined(PLANAR2_RIGID_SELECT) || defined(PLANAR2_RIGID_WITH_DYNAMICS) || defined(PLANAR2_RIGID_WITH_MASS_MATRIX) || defined(PLANAR2_RIGID_WITH_BIAS) || defined(PLANAR2_RIGID_WITH_GRAVITY) || defined(PLANAR2_RIGID_WITH_CORIOLIS) || defined(PLANAR2_RIGID_WITH_INVERSE_DYNAMICS) || defined(PLANAR2_RIGID_WITH_FORWARD_DYNAMICS) || defined(PLANAR2_RIGID_WITH_COMPUTED_TORQUE) || defined(PLANAR2_RIGID_WITH_REGRESSOR) || defined(PLANAR2_RIGID_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_RIGID_WITH_JACOBIAN) || defined(PLANAR2_RIGID_WITH_OBSERVER_INIT) || defined(PLANAR2_RIGID_WITH_OBSERVER_STEP) || defined(PLANAR2_RIGID_WITH_DYNAMICS_LOAD) || defined(PLANAR2_RIGID_WITH_ADAPTIVE_STEP) || defined(PLANAR2_RIGID_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(PLANAR2_RIGID_WITH_CONTROLLER_MOTOR_PD) || defined(PLANAR2_RIGID_WITH_CONTROLLER_LQR)
+#if !defined(PLANAR2_RIGID_SELECT) || defined(PLANAR2_RIGID_WITH_DYNAMICS) || defined(PLANAR2_RIGID_WITH_MASS_MATRIX) || defined(PLANAR2_RIGID_WITH_BIAS) || defined(PLANAR2_RIGID_WITH_GRAVITY) || defined(PLANAR2_RIGID_WITH_CORIOLIS) || defined(PLANAR2_RIGID_WITH_INVERSE_DYNAMICS) || defined(PLANAR2_RIGID_WITH_FORWARD_DYNAMICS) || defined(PLANAR2_RIGID_WITH_COMPUTED_TORQUE) || defined(PLANAR2_RIGID_WITH_REGRESSOR) || defined(PLANAR2_RIGID_WITH_ADAPTIVE_STEP) || defined(PLANAR2_RIGID_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_RIGID_WITH_JACOBIAN) || defined(PLANAR2_RIGID_WITH_OBSERVER_INIT) || defined(PLANAR2_RIGID_WITH_OBSERVER_STEP) || defined(PLANAR2_RIGID_WITH_DYNAMICS_LOAD) || defined(PLANAR2_RIGID_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(PLANAR2_RIGID_WITH_CONTROLLER_MOTOR_PD) || defined(PLANAR2_RIGID_WITH_CONTROLLER_LQR)
 static int planar2_rigid_all_finite(const planar2_rigid_real* v, int n) {
   int i;
   for (i = 0; i < n; ++i) {
@@ -22,7 +22,7 @@ static int planar2_rigid_all_finite(const planar2_rigid_real* v, int n) {
 }
 #endif
 
-#if !defined(PLANAR2_RIGID_SELECT) || defined(PLANAR2_RIGID_WITH_DYNAMICS) || defined(PLANAR2_RIGID_WITH_MASS_MATRIX) || defined(PLANAR2_RIGID_WITH_BIAS) || defined(PLANAR2_RIGID_WITH_GRAVITY) || defined(PLANAR2_RIGID_WITH_CORIOLIS) || defined(PLANAR2_RIGID_WITH_INVERSE_DYNAMICS) || defined(PLANAR2_RIGID_WITH_FORWARD_DYNAMICS) || defined(PLANAR2_RIGID_WITH_COMPUTED_TORQUE) || defined(PLANAR2_RIGID_WITH_REGRESSOR) || defined(PLANAR2_RIGID_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_RIGID_WITH_JACOBIAN) || defined(PLANAR2_RIGID_WITH_OBSERVER_INIT) || defined(PLANAR2_RIGID_WITH_OBSERVER_STEP) || defined(PLANAR2_RIGID_WITH_DYNAMICS_LOAD) || defined(PLANAR2_RIGID_WITH_ADAPTIVE_STEP) || defined(PLANAR2_RIGID_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(PLANAR2_RIGID_WITH_CONTROLLER_MOTOR_PD) || defined(PLANAR2_RIGID_WITH_CONTROLLER_LQR)
+#if !defined(PLANAR2_RIGID_SELECT) || defined(PLANAR2_RIGID_WITH_DYNAMICS) || defined(PLANAR2_RIGID_WITH_MASS_MATRIX) || defined(PLANAR2_RIGID_WITH_BIAS) || defined(PLANAR2_RIGID_WITH_GRAVITY) || defined(PLANAR2_RIGID_WITH_CORIOLIS) || defined(PLANAR2_RIGID_WITH_INVERSE_DYNAMICS) || defined(PLANAR2_RIGID_WITH_FORWARD_DYNAMICS) || defined(PLANAR2_RIGID_WITH_COMPUTED_TORQUE) || defined(PLANAR2_RIGID_WITH_REGRESSOR) || defined(PLANAR2_RIGID_WITH_ADAPTIVE_STEP) || defined(PLANAR2_RIGID_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_RIGID_WITH_JACOBIAN) || defined(PLANAR2_RIGID_WITH_OBSERVER_INIT) || defined(PLANAR2_RIGID_WITH_OBSERVER_STEP) || defined(PLANAR2_RIGID_WITH_DYNAMICS_LOAD) || defined(PLANAR2_RIGID_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(PLANAR2_RIGID_WITH_CONTROLLER_MOTOR_PD) || defined(PLANAR2_RIGID_WITH_CONTROLLER_LQR)
 /* read in place of an input the caller passes as NULL (CasADi: all zeros) */
 static const planar2_rigid_real planar2_rigid_zeros[12] = {0};
 #endif
@@ -1251,6 +1251,214 @@ const planar2_rigid_int* planar2_rigid_regressor_sparsity_out(planar2_rigid_int 
 }
 #endif /* planar2_rigid_regressor */
 
+/* ---- adaptive_step: Slotine-Li: s = de + Lambda e, tau = Y(q, dq, dq_r, ddq_r) params - Kd s, params_next = params - dt Gamma Y^T s (params: the estimate; e = q - q_d, dq_r = dq_d - Lambda e, ddq_r = ddq_d - Lambda de) */
+#if !defined(PLANAR2_RIGID_SELECT) || defined(PLANAR2_RIGID_WITH_ADAPTIVE_STEP)
+static const planar2_rigid_int planar2_rigid_adaptive_step_sp_in0[3] = {2, 1, 1};
+static const planar2_rigid_int planar2_rigid_adaptive_step_sp_in1[3] = {2, 1, 1};
+static const planar2_rigid_int planar2_rigid_adaptive_step_sp_in2[3] = {2, 1, 1};
+static const planar2_rigid_int planar2_rigid_adaptive_step_sp_in3[3] = {2, 1, 1};
+static const planar2_rigid_int planar2_rigid_adaptive_step_sp_in4[3] = {2, 1, 1};
+static const planar2_rigid_int planar2_rigid_adaptive_step_sp_in5[3] = {1, 1, 1};
+static const planar2_rigid_int planar2_rigid_adaptive_step_sp_in6[3] = {1, 1, 1};
+static const planar2_rigid_int planar2_rigid_adaptive_step_sp_out0[3] = {2, 1, 1};
+static const planar2_rigid_int planar2_rigid_adaptive_step_sp_out1[3] = {1, 1, 1};
+
+static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_adaptive_step_body(const planar2_rigid_real* x0, const planar2_rigid_real* x1, const planar2_rigid_real* x2, const planar2_rigid_real* x3, const planar2_rigid_real* x4, const planar2_rigid_real* x5, const planar2_rigid_real* x6, planar2_rigid_real* r0, planar2_rigid_real* r1) {
+  planar2_rigid_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14;
+  w0 = sin(x0[0]);
+  w0 = 9.81 * w0;
+  w1 = sin(x0[1]);
+  w2 = w1 * w0;
+  w3 = x1[0] - x3[0];
+  w4 = 20.0 * w3;
+  w4 = x4[0] - w4;
+  w5 = 0.5 * w4;
+  w6 = cos(x0[0]);
+  w7 = 9.81 * w6;
+  w5 = w7 + w5;
+  w7 = cos(x0[1]);
+  w8 = w7 * w5;
+  w2 = w8 - w2;
+  w8 = 0.5 * x1[0];
+  w9 = w1 * w8;
+  w10 = w9 * x1[1];
+  w2 = w2 - w10;
+  w10 = x1[1] - x3[1];
+  w11 = 20.0 * w10;
+  w11 = x4[1] - w11;
+  w11 = w4 + w11;
+  w12 = 0.2 * w11;
+  w12 = w2 + w12;
+  w13 = x1[0] + x1[1];
+  w14 = w13 * w9;
+  w12 = w12 + w14;
+  w12 = w7 * w12;
+  w5 = w1 * w5;
+  w0 = w7 * w0;
+  w0 = w0 + w5;
+  w5 = w7 * w8;
+  w7 = w5 * x1[1];
+  w0 = w0 + w7;
+  w7 = 0.2 * w13;
+  w7 = w5 + w7;
+  w8 = w13 * w7;
+  w0 = w0 - w8;
+  w0 = w1 * w0;
+  w0 = w0 + w12;
+  w0 = 0.5 * w0;
+  w5 = w5 * w9;
+  w7 = w9 * w7;
+  w5 = w7 - w5;
+  w2 = 0.2 * w2;
+  w7 = 0.04000000000000001 * w11;
+  w2 = w7 + w2;
+  w2 = w2 + w5;
+  w0 = w2 + w0;
+  w5 = 0.1 * w1;
+  w5 = x1[1] * w5;
+  w7 = 0.2 * w1;
+  w7 = x1[0] * w7;
+  w5 = w7 + w5;
+  w1 = w1 * x1[1];
+  w1 = 0.1 * w1;
+  w7 = w1 + w5;
+  w7 = 0.5 * w7;
+  w8 = x0[1] - x2[1];
+  w8 = 20.0 * w8;
+  w8 = w10 + w8;
+  w7 = w8 * w7;
+  w9 = x0[0] - x2[0];
+  w9 = 20.0 * w9;
+  w3 = w3 + w9;
+  w9 = w3 * w1;
+  w7 = w9 + w7;
+  w0 = w0 + w7;
+  w7 = w0 * x6[0];
+  w9 = 0.02 * w11;
+  w6 = 4.905 * w6;
+  w4 = 0.16666666666666666 * w4;
+  w4 = w4 + w6;
+  w4 = w4 + w9;
+  w6 = 0.1 * x1[0];
+  w4 = w4 + w6;
+  w4 = w7 + w4;
+  w6 = 20.0 * w3;
+  w4 = w4 - w6;
+  w1 = w5 - w1;
+  w1 = 0.5 * w1;
+  w1 = w3 * w1;
+  w1 = w2 - w1;
+  w2 = w1 * x6[0];
+  w5 = 0.1 * x1[1];
+  w5 = w9 + w5;
+  w2 = w2 + w5;
+  w5 = 20.0 * w8;
+  w2 = w2 - w5;
+  w0 = w0 * w3;
+  w1 = w1 * w8;
+  w0 = w0 + w1;
+  w1 = 10.0 * x5[0];
+  w0 = w1 * w0;
+  w0 = x6[0] - w0;
+  if (r0) {
+    r0[0] = w4;
+    r0[1] = w2;
+  }
+  if (r1) {
+    r1[0] = w0;
+  }
+}
+
+int planar2_rigid_adaptive_step(const planar2_rigid_real** arg, planar2_rigid_real** res, planar2_rigid_int* iw, planar2_rigid_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  planar2_rigid_adaptive_step_body(arg[0] ? arg[0] : planar2_rigid_zeros, arg[1] ? arg[1] : planar2_rigid_zeros, arg[2] ? arg[2] : planar2_rigid_zeros, arg[3] ? arg[3] : planar2_rigid_zeros, arg[4] ? arg[4] : planar2_rigid_zeros, arg[5] ? arg[5] : planar2_rigid_zeros, arg[6] ? arg[6] : planar2_rigid_zeros, res[0], res[1]);
+  return 0;
+}
+
+int planar2_rigid_adaptive_step_flat(const planar2_rigid_real q[2], const planar2_rigid_real dq[2], const planar2_rigid_real q_d[2], const planar2_rigid_real dq_d[2], const planar2_rigid_real ddq_d[2], const planar2_rigid_real dt[1], const planar2_rigid_real params[1], planar2_rigid_real tau[2], planar2_rigid_real params_next[1], planar2_rigid_real work[PLANAR2_RIGID_ADAPTIVE_STEP_SZ_WORK]) {
+  const planar2_rigid_real* arg[7];
+  planar2_rigid_real* res[2];
+  int i;
+  if (!work || !q || !dq || !q_d || !dq_d || !ddq_d || !dt || !params || !tau || !params_next) return PLANAR2_RIGID_ERR_NULL_ARGUMENT;
+  if (!planar2_rigid_all_finite(q, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
+  if (!planar2_rigid_all_finite(dq, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
+  if (!planar2_rigid_all_finite(q_d, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
+  if (!planar2_rigid_all_finite(dq_d, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
+  if (!planar2_rigid_all_finite(ddq_d, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
+  if (!planar2_rigid_all_finite(dt, 1)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
+  if (!planar2_rigid_all_finite(params, 1)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
+  arg[0] = q;
+  arg[1] = dq;
+  arg[2] = q_d;
+  arg[3] = dq_d;
+  arg[4] = ddq_d;
+  arg[5] = dt;
+  arg[6] = params;
+  res[0] = work + 0;
+  res[1] = work + 2;
+  planar2_rigid_adaptive_step(arg, res, 0, work, 0);
+  if (!planar2_rigid_all_finite(work + 0, 2)) return PLANAR2_RIGID_ERR_NONFINITE_OUTPUT;
+  if (!planar2_rigid_all_finite(work + 2, 1)) return PLANAR2_RIGID_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 2; ++i) tau[i] = work[0 + i];
+  for (i = 0; i < 1; ++i) params_next[i] = work[2 + i];
+  return PLANAR2_RIGID_OK;
+}
+
+int planar2_rigid_adaptive_step_work(planar2_rigid_int* sz_arg, planar2_rigid_int* sz_res, planar2_rigid_int* sz_iw, planar2_rigid_int* sz_w) {
+  if (sz_arg) *sz_arg = 7;
+  if (sz_res) *sz_res = 2;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+planar2_rigid_int planar2_rigid_adaptive_step_n_in(void) { return 7; }
+
+planar2_rigid_int planar2_rigid_adaptive_step_n_out(void) { return 2; }
+
+const char* planar2_rigid_adaptive_step_name_in(planar2_rigid_int i) {
+  switch (i) {
+    case 0: return "q";
+    case 1: return "dq";
+    case 2: return "q_d";
+    case 3: return "dq_d";
+    case 4: return "ddq_d";
+    case 5: return "dt";
+    case 6: return "params";
+    default: return 0;
+  }
+}
+
+const char* planar2_rigid_adaptive_step_name_out(planar2_rigid_int i) {
+  switch (i) {
+    case 0: return "tau";
+    case 1: return "params_next";
+    default: return 0;
+  }
+}
+
+const planar2_rigid_int* planar2_rigid_adaptive_step_sparsity_in(planar2_rigid_int i) {
+  switch (i) {
+    case 0: return planar2_rigid_adaptive_step_sp_in0;
+    case 1: return planar2_rigid_adaptive_step_sp_in1;
+    case 2: return planar2_rigid_adaptive_step_sp_in2;
+    case 3: return planar2_rigid_adaptive_step_sp_in3;
+    case 4: return planar2_rigid_adaptive_step_sp_in4;
+    case 5: return planar2_rigid_adaptive_step_sp_in5;
+    case 6: return planar2_rigid_adaptive_step_sp_in6;
+    default: return 0;
+  }
+}
+
+const planar2_rigid_int* planar2_rigid_adaptive_step_sparsity_out(planar2_rigid_int i) {
+  switch (i) {
+    case 0: return planar2_rigid_adaptive_step_sp_out0;
+    case 1: return planar2_rigid_adaptive_step_sp_out1;
+    default: return 0;
+  }
+}
+#endif /* planar2_rigid_adaptive_step */
+
 /* ---- forward_kinematics: pose of the frames of link2 in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint */
 #if !defined(PLANAR2_RIGID_SELECT) || defined(PLANAR2_RIGID_WITH_FORWARD_KINEMATICS)
 static const planar2_rigid_int planar2_rigid_forward_kinematics_sp_in0[3] = {2, 1, 1};
@@ -2198,214 +2406,6 @@ const planar2_rigid_int* planar2_rigid_dynamics_load_sparsity_out(planar2_rigid_
   }
 }
 #endif /* planar2_rigid_dynamics_load */
-
-/* ---- adaptive_step: Slotine-Li: s = de + Lambda e, tau = Y(q, dq, dq_r, ddq_r) params - Kd s, params_next = params - dt Gamma Y^T s (params: the estimate; e = q - q_d, dq_r = dq_d - Lambda e, ddq_r = ddq_d - Lambda de) */
-#if !defined(PLANAR2_RIGID_SELECT) || defined(PLANAR2_RIGID_WITH_ADAPTIVE_STEP)
-static const planar2_rigid_int planar2_rigid_adaptive_step_sp_in0[3] = {2, 1, 1};
-static const planar2_rigid_int planar2_rigid_adaptive_step_sp_in1[3] = {2, 1, 1};
-static const planar2_rigid_int planar2_rigid_adaptive_step_sp_in2[3] = {2, 1, 1};
-static const planar2_rigid_int planar2_rigid_adaptive_step_sp_in3[3] = {2, 1, 1};
-static const planar2_rigid_int planar2_rigid_adaptive_step_sp_in4[3] = {2, 1, 1};
-static const planar2_rigid_int planar2_rigid_adaptive_step_sp_in5[3] = {1, 1, 1};
-static const planar2_rigid_int planar2_rigid_adaptive_step_sp_in6[3] = {1, 1, 1};
-static const planar2_rigid_int planar2_rigid_adaptive_step_sp_out0[3] = {2, 1, 1};
-static const planar2_rigid_int planar2_rigid_adaptive_step_sp_out1[3] = {1, 1, 1};
-
-static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_adaptive_step_body(const planar2_rigid_real* x0, const planar2_rigid_real* x1, const planar2_rigid_real* x2, const planar2_rigid_real* x3, const planar2_rigid_real* x4, const planar2_rigid_real* x5, const planar2_rigid_real* x6, planar2_rigid_real* r0, planar2_rigid_real* r1) {
-  planar2_rigid_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14;
-  w0 = sin(x0[0]);
-  w0 = 9.81 * w0;
-  w1 = sin(x0[1]);
-  w2 = w1 * w0;
-  w3 = x1[0] - x3[0];
-  w4 = 20.0 * w3;
-  w4 = x4[0] - w4;
-  w5 = 0.5 * w4;
-  w6 = cos(x0[0]);
-  w7 = 9.81 * w6;
-  w5 = w7 + w5;
-  w7 = cos(x0[1]);
-  w8 = w7 * w5;
-  w2 = w8 - w2;
-  w8 = 0.5 * x1[0];
-  w9 = w1 * w8;
-  w10 = w9 * x1[1];
-  w2 = w2 - w10;
-  w10 = x1[1] - x3[1];
-  w11 = 20.0 * w10;
-  w11 = x4[1] - w11;
-  w11 = w4 + w11;
-  w12 = 0.2 * w11;
-  w12 = w2 + w12;
-  w13 = x1[0] + x1[1];
-  w14 = w13 * w9;
-  w12 = w12 + w14;
-  w12 = w7 * w12;
-  w5 = w1 * w5;
-  w0 = w7 * w0;
-  w0 = w0 + w5;
-  w5 = w7 * w8;
-  w7 = w5 * x1[1];
-  w0 = w0 + w7;
-  w7 = 0.2 * w13;
-  w7 = w5 + w7;
-  w8 = w13 * w7;
-  w0 = w0 - w8;
-  w0 = w1 * w0;
-  w0 = w0 + w12;
-  w0 = 0.5 * w0;
-  w5 = w5 * w9;
-  w7 = w9 * w7;
-  w5 = w7 - w5;
-  w2 = 0.2 * w2;
-  w7 = 0.04000000000000001 * w11;
-  w2 = w7 + w2;
-  w2 = w2 + w5;
-  w0 = w2 + w0;
-  w5 = 0.1 * w1;
-  w5 = x1[1] * w5;
-  w7 = 0.2 * w1;
-  w7 = x1[0] * w7;
-  w5 = w7 + w5;
-  w1 = w1 * x1[1];
-  w1 = 0.1 * w1;
-  w7 = w1 + w5;
-  w7 = 0.5 * w7;
-  w8 = x0[1] - x2[1];
-  w8 = 20.0 * w8;
-  w8 = w10 + w8;
-  w7 = w8 * w7;
-  w9 = x0[0] - x2[0];
-  w9 = 20.0 * w9;
-  w3 = w3 + w9;
-  w9 = w3 * w1;
-  w7 = w9 + w7;
-  w0 = w0 + w7;
-  w7 = w0 * x6[0];
-  w9 = 0.02 * w11;
-  w6 = 4.905 * w6;
-  w4 = 0.16666666666666666 * w4;
-  w4 = w4 + w6;
-  w4 = w4 + w9;
-  w6 = 0.1 * x1[0];
-  w4 = w4 + w6;
-  w4 = w7 + w4;
-  w6 = 20.0 * w3;
-  w4 = w4 - w6;
-  w1 = w5 - w1;
-  w1 = 0.5 * w1;
-  w1 = w3 * w1;
-  w1 = w2 - w1;
-  w2 = w1 * x6[0];
-  w5 = 0.1 * x1[1];
-  w5 = w9 + w5;
-  w2 = w2 + w5;
-  w5 = 20.0 * w8;
-  w2 = w2 - w5;
-  w0 = w0 * w3;
-  w1 = w1 * w8;
-  w0 = w0 + w1;
-  w1 = 10.0 * x5[0];
-  w0 = w1 * w0;
-  w0 = x6[0] - w0;
-  if (r0) {
-    r0[0] = w4;
-    r0[1] = w2;
-  }
-  if (r1) {
-    r1[0] = w0;
-  }
-}
-
-int planar2_rigid_adaptive_step(const planar2_rigid_real** arg, planar2_rigid_real** res, planar2_rigid_int* iw, planar2_rigid_real* w, int mem) {
-  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  planar2_rigid_adaptive_step_body(arg[0] ? arg[0] : planar2_rigid_zeros, arg[1] ? arg[1] : planar2_rigid_zeros, arg[2] ? arg[2] : planar2_rigid_zeros, arg[3] ? arg[3] : planar2_rigid_zeros, arg[4] ? arg[4] : planar2_rigid_zeros, arg[5] ? arg[5] : planar2_rigid_zeros, arg[6] ? arg[6] : planar2_rigid_zeros, res[0], res[1]);
-  return 0;
-}
-
-int planar2_rigid_adaptive_step_flat(const planar2_rigid_real q[2], const planar2_rigid_real dq[2], const planar2_rigid_real q_d[2], const planar2_rigid_real dq_d[2], const planar2_rigid_real ddq_d[2], const planar2_rigid_real dt[1], const planar2_rigid_real params[1], planar2_rigid_real tau[2], planar2_rigid_real params_next[1], planar2_rigid_real work[PLANAR2_RIGID_ADAPTIVE_STEP_SZ_WORK]) {
-  const planar2_rigid_real* arg[7];
-  planar2_rigid_real* res[2];
-  int i;
-  if (!work || !q || !dq || !q_d || !dq_d || !ddq_d || !dt || !params || !tau || !params_next) return PLANAR2_RIGID_ERR_NULL_ARGUMENT;
-  if (!planar2_rigid_all_finite(q, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
-  if (!planar2_rigid_all_finite(dq, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
-  if (!planar2_rigid_all_finite(q_d, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
-  if (!planar2_rigid_all_finite(dq_d, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
-  if (!planar2_rigid_all_finite(ddq_d, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
-  if (!planar2_rigid_all_finite(dt, 1)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
-  if (!planar2_rigid_all_finite(params, 1)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
-  arg[0] = q;
-  arg[1] = dq;
-  arg[2] = q_d;
-  arg[3] = dq_d;
-  arg[4] = ddq_d;
-  arg[5] = dt;
-  arg[6] = params;
-  res[0] = work + 0;
-  res[1] = work + 2;
-  planar2_rigid_adaptive_step(arg, res, 0, work, 0);
-  if (!planar2_rigid_all_finite(work + 0, 2)) return PLANAR2_RIGID_ERR_NONFINITE_OUTPUT;
-  if (!planar2_rigid_all_finite(work + 2, 1)) return PLANAR2_RIGID_ERR_NONFINITE_OUTPUT;
-  for (i = 0; i < 2; ++i) tau[i] = work[0 + i];
-  for (i = 0; i < 1; ++i) params_next[i] = work[2 + i];
-  return PLANAR2_RIGID_OK;
-}
-
-int planar2_rigid_adaptive_step_work(planar2_rigid_int* sz_arg, planar2_rigid_int* sz_res, planar2_rigid_int* sz_iw, planar2_rigid_int* sz_w) {
-  if (sz_arg) *sz_arg = 7;
-  if (sz_res) *sz_res = 2;
-  if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 0;
-  return 0;
-}
-
-planar2_rigid_int planar2_rigid_adaptive_step_n_in(void) { return 7; }
-
-planar2_rigid_int planar2_rigid_adaptive_step_n_out(void) { return 2; }
-
-const char* planar2_rigid_adaptive_step_name_in(planar2_rigid_int i) {
-  switch (i) {
-    case 0: return "q";
-    case 1: return "dq";
-    case 2: return "q_d";
-    case 3: return "dq_d";
-    case 4: return "ddq_d";
-    case 5: return "dt";
-    case 6: return "params";
-    default: return 0;
-  }
-}
-
-const char* planar2_rigid_adaptive_step_name_out(planar2_rigid_int i) {
-  switch (i) {
-    case 0: return "tau";
-    case 1: return "params_next";
-    default: return 0;
-  }
-}
-
-const planar2_rigid_int* planar2_rigid_adaptive_step_sparsity_in(planar2_rigid_int i) {
-  switch (i) {
-    case 0: return planar2_rigid_adaptive_step_sp_in0;
-    case 1: return planar2_rigid_adaptive_step_sp_in1;
-    case 2: return planar2_rigid_adaptive_step_sp_in2;
-    case 3: return planar2_rigid_adaptive_step_sp_in3;
-    case 4: return planar2_rigid_adaptive_step_sp_in4;
-    case 5: return planar2_rigid_adaptive_step_sp_in5;
-    case 6: return planar2_rigid_adaptive_step_sp_in6;
-    default: return 0;
-  }
-}
-
-const planar2_rigid_int* planar2_rigid_adaptive_step_sparsity_out(planar2_rigid_int i) {
-  switch (i) {
-    case 0: return planar2_rigid_adaptive_step_sp_out0;
-    case 1: return planar2_rigid_adaptive_step_sp_out1;
-    default: return 0;
-  }
-}
-#endif /* planar2_rigid_adaptive_step */
 
 /* ---- controller_feedforward_pd: u = sat(u_d + K_P (x_d - x) + K_D (dx_d - dx)) per motor channel (theta; k, s), x_d, dx_d, u_d = feedforward(jets) */
 #if !defined(PLANAR2_RIGID_SELECT) || defined(PLANAR2_RIGID_WITH_CONTROLLER_FEEDFORWARD_PD)

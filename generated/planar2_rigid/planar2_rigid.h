@@ -292,6 +292,30 @@ const char* planar2_rigid_regressor_name_out(planar2_rigid_int i);
 const planar2_rigid_int* planar2_rigid_regressor_sparsity_in(planar2_rigid_int i);
 const planar2_rigid_int* planar2_rigid_regressor_sparsity_out(planar2_rigid_int i);
 
+/* adaptive_step: Slotine-Li: s = de + Lambda e, tau = Y(q, dq, dq_r, ddq_r) params - Kd s, params_next = params - dt Gamma Y^T s (params: the estimate; e = q - q_d, dq_r = dq_d - Lambda e, ddq_r = ddq_d - Lambda de)
+ * inputs: q[2], dq[2], q_d[2], dq_d[2], ddq_d[2], dt[1], params[1]
+ * outputs: tau[2], params_next[1]
+ * operations: 120
+ * work: PLANAR2_RIGID_ADAPTIVE_STEP_SZ_WORK = 3 reals (24 bytes, flat); 15 scalar locals
+ * stack: at most PLANAR2_RIGID_ADAPTIVE_STEP_STACK_BOUND = 704 bytes for the flat call, excluding libm
+ * float: relative error 2.9e-07, 6.5 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ */
+#define PLANAR2_RIGID_ADAPTIVE_STEP_SZ_ARG 7
+#define PLANAR2_RIGID_ADAPTIVE_STEP_SZ_RES 2
+#define PLANAR2_RIGID_ADAPTIVE_STEP_SZ_IW 0
+#define PLANAR2_RIGID_ADAPTIVE_STEP_SZ_W 0
+#define PLANAR2_RIGID_ADAPTIVE_STEP_SZ_WORK 3
+#define PLANAR2_RIGID_ADAPTIVE_STEP_STACK_BOUND 704
+int planar2_rigid_adaptive_step(const planar2_rigid_real** arg, planar2_rigid_real** res, planar2_rigid_int* iw, planar2_rigid_real* w, int mem);
+int planar2_rigid_adaptive_step_flat(const planar2_rigid_real q[2], const planar2_rigid_real dq[2], const planar2_rigid_real q_d[2], const planar2_rigid_real dq_d[2], const planar2_rigid_real ddq_d[2], const planar2_rigid_real dt[1], const planar2_rigid_real params[1], planar2_rigid_real tau[2], planar2_rigid_real params_next[1], planar2_rigid_real work[PLANAR2_RIGID_ADAPTIVE_STEP_SZ_WORK]);
+int planar2_rigid_adaptive_step_work(planar2_rigid_int* sz_arg, planar2_rigid_int* sz_res, planar2_rigid_int* sz_iw, planar2_rigid_int* sz_w);
+planar2_rigid_int planar2_rigid_adaptive_step_n_in(void);
+planar2_rigid_int planar2_rigid_adaptive_step_n_out(void);
+const char* planar2_rigid_adaptive_step_name_in(planar2_rigid_int i);
+const char* planar2_rigid_adaptive_step_name_out(planar2_rigid_int i);
+const planar2_rigid_int* planar2_rigid_adaptive_step_sparsity_in(planar2_rigid_int i);
+const planar2_rigid_int* planar2_rigid_adaptive_step_sparsity_out(planar2_rigid_int i);
+
 /* forward_kinematics: pose of the frames of link2 in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint
  * inputs: q[2], params[1]
  * outputs: position[3], rotation[3x3]
@@ -346,7 +370,7 @@ const planar2_rigid_int* planar2_rigid_jacobian_sparsity_out(planar2_rigid_int i
  * operations: 285
  * work: PLANAR2_RIGID_OBSERVER_INIT_SZ_WORK = 12 reals (96 bytes, flat); 36 scalar locals
  * stack: at most PLANAR2_RIGID_OBSERVER_INIT_STACK_BOUND = 752 bytes for the flat call, excluding libm
- * float: relative error 2.3e-07, 6.6 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 2.6e-07, 6.6 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_RIGID_OBSERVER_INIT_SZ_ARG 2
 #define PLANAR2_RIGID_OBSERVER_INIT_SZ_RES 1
@@ -370,7 +394,7 @@ const planar2_rigid_int* planar2_rigid_observer_init_sparsity_out(planar2_rigid_
  * operations: 387
  * work: PLANAR2_RIGID_OBSERVER_STEP_SZ_WORK = 26 reals (208 bytes, flat); calls planar2_rigid_observer_init_body, planar2_rigid_observer_step_step1_body, the values between them in w
  * stack: at most PLANAR2_RIGID_OBSERVER_STEP_STACK_BOUND = 1200 bytes for the flat call, excluding libm
- * float: relative error 5.9e-07, 6.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 2.6e-07, 6.6 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_RIGID_OBSERVER_STEP_SZ_ARG 6
 #define PLANAR2_RIGID_OBSERVER_STEP_SZ_RES 2
@@ -394,7 +418,7 @@ const planar2_rigid_int* planar2_rigid_observer_step_sparsity_out(planar2_rigid_
  * operations: 115
  * work: PLANAR2_RIGID_DYNAMICS_LOAD_SZ_WORK = 4 reals (32 bytes, flat); 17 scalar locals
  * stack: at most PLANAR2_RIGID_DYNAMICS_LOAD_STACK_BOUND = 616 bytes for the flat call, excluding libm
- * float: relative error 1.6e-06, 5.8 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 4.1e-06, 5.4 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_RIGID_DYNAMICS_LOAD_SZ_ARG 4
 #define PLANAR2_RIGID_DYNAMICS_LOAD_SZ_RES 1
@@ -411,30 +435,6 @@ const char* planar2_rigid_dynamics_load_name_in(planar2_rigid_int i);
 const char* planar2_rigid_dynamics_load_name_out(planar2_rigid_int i);
 const planar2_rigid_int* planar2_rigid_dynamics_load_sparsity_in(planar2_rigid_int i);
 const planar2_rigid_int* planar2_rigid_dynamics_load_sparsity_out(planar2_rigid_int i);
-
-/* adaptive_step: Slotine-Li: s = de + Lambda e, tau = Y(q, dq, dq_r, ddq_r) params - Kd s, params_next = params - dt Gamma Y^T s (params: the estimate; e = q - q_d, dq_r = dq_d - Lambda e, ddq_r = ddq_d - Lambda de)
- * inputs: q[2], dq[2], q_d[2], dq_d[2], ddq_d[2], dt[1], params[1]
- * outputs: tau[2], params_next[1]
- * operations: 120
- * work: PLANAR2_RIGID_ADAPTIVE_STEP_SZ_WORK = 3 reals (24 bytes, flat); 15 scalar locals
- * stack: at most PLANAR2_RIGID_ADAPTIVE_STEP_STACK_BOUND = 704 bytes for the flat call, excluding libm
- * float: relative error 4.1e-07, 6.4 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
- */
-#define PLANAR2_RIGID_ADAPTIVE_STEP_SZ_ARG 7
-#define PLANAR2_RIGID_ADAPTIVE_STEP_SZ_RES 2
-#define PLANAR2_RIGID_ADAPTIVE_STEP_SZ_IW 0
-#define PLANAR2_RIGID_ADAPTIVE_STEP_SZ_W 0
-#define PLANAR2_RIGID_ADAPTIVE_STEP_SZ_WORK 3
-#define PLANAR2_RIGID_ADAPTIVE_STEP_STACK_BOUND 704
-int planar2_rigid_adaptive_step(const planar2_rigid_real** arg, planar2_rigid_real** res, planar2_rigid_int* iw, planar2_rigid_real* w, int mem);
-int planar2_rigid_adaptive_step_flat(const planar2_rigid_real q[2], const planar2_rigid_real dq[2], const planar2_rigid_real q_d[2], const planar2_rigid_real dq_d[2], const planar2_rigid_real ddq_d[2], const planar2_rigid_real dt[1], const planar2_rigid_real params[1], planar2_rigid_real tau[2], planar2_rigid_real params_next[1], planar2_rigid_real work[PLANAR2_RIGID_ADAPTIVE_STEP_SZ_WORK]);
-int planar2_rigid_adaptive_step_work(planar2_rigid_int* sz_arg, planar2_rigid_int* sz_res, planar2_rigid_int* sz_iw, planar2_rigid_int* sz_w);
-planar2_rigid_int planar2_rigid_adaptive_step_n_in(void);
-planar2_rigid_int planar2_rigid_adaptive_step_n_out(void);
-const char* planar2_rigid_adaptive_step_name_in(planar2_rigid_int i);
-const char* planar2_rigid_adaptive_step_name_out(planar2_rigid_int i);
-const planar2_rigid_int* planar2_rigid_adaptive_step_sparsity_in(planar2_rigid_int i);
-const planar2_rigid_int* planar2_rigid_adaptive_step_sparsity_out(planar2_rigid_int i);
 
 /* controller_feedforward_pd: u = sat(u_d + K_P (x_d - x) + K_D (dx_d - dx)) per motor channel (theta; k, s), x_d, dx_d, u_d = feedforward(jets)
  * inputs: x[4], q_d[2], dq_d[2], ddq_d[2], params[1]

@@ -60,4 +60,7 @@ def with_adaptive(model: BuiltModel) -> BuiltModel:
     result = adaptive_step(model.spec)
     if isinstance(result, str):
         return dataclasses.replace(model, notes=model.notes + (result,))
-    return dataclasses.replace(model, functions=model.functions + (result,))
+    # after the regressors it is built from, before the kinematics and the observer (the manifest's order)
+    names = [g.name for g in model.functions]
+    at = max((k + 1 for k, name in enumerate(names) if name.endswith("regressor")), default=len(names))
+    return dataclasses.replace(model, functions=model.functions[:at] + (result,) + model.functions[at:])

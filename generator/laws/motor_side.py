@@ -97,6 +97,9 @@ def _refusal(model: BuiltModel) -> str | None:
                 "a motor-side law is for the reduced design model")
     if spec.outputs:
         return "declared outputs: the motor reference needs the joint reference q_d, which their feedforward solves for"
+    if spec.family != "rigid" and not model.has("feedforward"):
+        return ("it has no feedforward function (a visco-elastic transmission's reference integrates a deflection "
+                "state of its own)")
     return None
 
 

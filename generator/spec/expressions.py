@@ -102,11 +102,13 @@ _HINTS = {
 
 
 ROUNDING = 16 * 2.0 ** -52  # a sum of numbers this small against its largest term is their rounding: 0.1 + 0.2 - 0.3
+MIN_RESIDUE = 1e-15  # ... when the door would refuse it (yamlnode.MIN_MAGNITUDE): 1e15 + 1 - 1e15 is the 1 it is
 
 
 def _sum(first: sympy.Expr, terms: list) -> sympy.Expr:
     """first + Σ terms as one sympy Add, the numbers among them folded with a rounding residue taken as the 0 it is
-    (0.1 + 0.2 - 0.3 is 5.6e-17 in double precision; the door would refuse that magnitude, not the 0 meant)."""
+    (0.1 + 0.2 - 0.3 is 5.6e-17 in double precision; the door would refuse that magnitude, not the 0 meant): a
+    sum below the door's least magnitude and within 16 ulps of its largest term."""
     sympy = sympy_module()
     parts = [first, *terms]
     numbers = [t for t in parts if t.is_number and not t.is_Rational]
@@ -114,7 +116,8 @@ def _sum(first: sympy.Expr, terms: list) -> sympy.Expr:
         folded = sympy.Add(*numbers) + sympy.Add(*[t for t in parts if t.is_number and t.is_Rational])
         try:
             largest = max(abs(numeric_value(t)) for t in parts if t.is_number)
-            if folded.is_number and abs(numeric_value(folded)) <= ROUNDING * largest:
+            residue = abs(numeric_value(folded)) if folded.is_number else float("inf")
+            if 0 < residue < MIN_RESIDUE and residue <= ROUNDING * largest:
                 folded = sympy.Integer(0)
         except ExpressionError:  # (not real: the caller's checks name it)
             pass

@@ -55,9 +55,11 @@ class BaseParameters:
 
 
 def base_parameters(w: np.ndarray, names: tuple[str, ...]) -> BaseParameters:
-    """The base parameters of the stacked observation matrix `w` (rows ≥ columns)."""
+    """The base parameters of the stacked observation matrix `w` (any shape: with fewer rows than columns at most
+    as many are independent)."""
     r = np.linalg.qr(w, mode="r")
-    diagonal = np.abs(np.diag(r))
+    diagonal = np.zeros(w.shape[1])  # (fewer rows than columns: the columns past the rank are dependent)
+    diagonal[:min(r.shape)] = np.abs(np.diag(r))
     scale = float(np.max(diagonal, initial=0.0))
     norms = np.linalg.norm(w, axis=0)
     absent = tuple(j for j in range(w.shape[1]) if norms[j] <= RANK_TOLERANCE * max(float(np.max(norms)), 1e-300))
