@@ -335,12 +335,16 @@ def _terminated(signum, frame) -> None:
     """SIGTERM (a CI job cancelled, a timeout) unwinds like Ctrl-C: every `with` block closes, so the
     temporary directories of a check or a simulation (18 MB for a large model) are removed. Recorded
     (`errors.interruption`), as Ctrl-C's is: the plant's integrator swallows what is raised inside it."""
-    raise interruption(Terminated)
+    error = interruption(Terminated)
+    if error is not None:  # (None: inside `errors.deferred_interruptions`, which raises it at its end)
+        raise error
 
 
 def _interrupted(signum, frame) -> None:
-    """SIGINT (Ctrl-C): Python's KeyboardInterrupt, recorded as SIGTERM's is."""
-    raise interruption(KeyboardInterrupt)
+    """SIGINT (Ctrl-C): Python's KeyboardInterrupt, recorded (and deferred) as SIGTERM's is."""
+    error = interruption(KeyboardInterrupt)
+    if error is not None:
+        raise error
 
 
 def run() -> None:

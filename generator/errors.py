@@ -6,6 +6,8 @@ May import: nothing.
 
 from __future__ import annotations
 
+from contextlib import contextmanager
+
 import unicodedata
 from dataclasses import dataclass
 
@@ -71,14 +73,29 @@ class Terminated(KeyboardInterrupt):
 
 
 _received: list[type[KeyboardInterrupt]] = []  # the interruption a signal handler raised, until re-raised
+_deferring = [0]  # the depth of `deferred_interruptions` blocks
 
 
-def interruption(kind: type[KeyboardInterrupt]) -> KeyboardInterrupt:
+def interruption(kind: type[KeyboardInterrupt]) -> KeyboardInterrupt | None:
     """A `kind` to raise from a signal handler (`cli.run`'s), recorded: native code that calls back into
     Python catches what the handler raises there and reports a failure instead (CasADi's CVODES: "rhs
-    failed: KeyboardInterrupt"), and `reraise_interruption` raises it again from that failure."""
+    failed: KeyboardInterrupt"), and `reraise_interruption` raises it again from that failure. None (raise
+    nothing) inside `deferred_interruptions`, which raises it at its end."""
     _received.append(kind)
-    return kind()
+    return None if _deferring[0] else kind()
+
+
+@contextmanager
+def deferred_interruptions():
+    """The block runs to its end whatever SIGINT or SIGTERM arrives meanwhile (a run's outputs written as one
+    set, not the new CSV beside the old summary), and the interruption is raised after it."""
+    _deferring[0] += 1
+    try:
+        yield
+    finally:
+        _deferring[0] -= 1
+    if not _deferring[0]:
+        reraise_interruption()
 
 
 def reraise_interruption() -> None:

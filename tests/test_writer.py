@@ -303,3 +303,27 @@ def test_a_fifo_is_named_what_it_is_without_force_too(tmp_path, capsys):
     assert error.value.message == "the file exists; pass --force to overwrite it" and existing.read_text() == "mine"
     assert main(["identify", str(ROOT / "models" / "planar2_rigid.yaml"), str(fifo)]) == 2
     assert "pipe: not a regular file (a directory, FIFO or device)" in capsys.readouterr().err
+
+
+def test_a_signal_while_the_outputs_are_written_is_raised_after_them():
+    """M4 of issue 43's fifth re-run: a SIGTERM while `simulate` wrote its outputs left the new CSV beside the old
+    summary. With vsagen's handler, a SIGTERM (or SIGINT) inside `deferred_interruptions` lets the block finish and
+    is raised at its end; outside one it is raised at once."""
+    from vsagen import cli
+    from vsagen.errors import Terminated, deferred_interruptions
+    previous = signal.signal(signal.SIGTERM, cli._terminated)
+    finished = []
+    try:
+        with pytest.raises(Terminated):
+            with deferred_interruptions():
+                os.kill(os.getpid(), signal.SIGTERM)
+                time.sleep(0.05)
+                finished.append("the rest of the block")
+        assert finished == ["the rest of the block"]
+        with pytest.raises(Terminated):
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(0.05)
+            finished.append("never")
+        assert finished == ["the rest of the block"]
+    finally:
+        signal.signal(signal.SIGTERM, previous)

@@ -13,7 +13,7 @@ import numpy as np
 
 from ...emit.codegen import render
 from ...emit.writer import claim, write_recorded
-from ...errors import Location, UserError
+from ...errors import Location, UserError, deferred_interruptions
 from ...laws import build_model
 from ...families.modes import rate_warning
 from ...laws.sampled import CONTINUOUS, continuous_only, with_sampled_controller
@@ -238,33 +238,33 @@ def simulate_command(args) -> int:
         plain = (run_c(model, unloaded, library, rendered, substeps=_c_substeps(args)) if args.plant == "c" else
                  run(model, unloaded, library, plant_builder=mujoco)) \
             if experiment.compensate_load and experiment.load is not None else None
-    files = [write_csv(result, output / f"{spec.name}.csv")]
-    if not args.no_plots:
-        files = write_plots(result, output) + files
-    text = summary(result)
-    if mujoco is not None:
-        written, lines = _mujoco_command().outputs(mujoco, result, output, None if args.no_plots else args.renderer)
-        head, _, rest = text.partition("\n")  # the report right under the line naming the plant
-        files, text = written + files, "\n".join([head] + ["  " + line.lstrip() for line in lines] + [rest])
-    if other is not None:
-        ratio = other.metrics()["position_max"] / result.metrics()["position_max"]
-        text += (f"\n  the controller of {other.model} on this plant: max |q - q_d| after the transient "
-                 f"{other.metrics()['position_max']:.3e} (ratio {ratio:.3g})"
-                 + (f"; diverged: {other.diverged}" if other.diverged else "") + " (reported, not judged)")
+    with deferred_interruptions():  # the outputs as one set: a signal now is raised after them
+        files = [write_csv(result, output / f"{spec.name}.csv")]
         if not args.no_plots:
-            files.insert(0, write_comparison(result, other, output))
-    law_text, law_files = _reported_laws(result, law_runs, laws, output, not args.no_plots)
-    text, files = text + law_text, law_files + files
-    if plain is not None:
-        text += "\n" + load_summary(result, plain)
-        if not args.no_plots:
-            files.insert(0, write_load_comparison(result, plain, output))
-    failures = result.failures()
-    text = "\n".join([text, verdict(result)] + [f"  FAILED: {failure}" for failure in failures])
-    write_recorded(text + "\n", output / f"{spec.name}_summary.txt")
+            files = write_plots(result, output) + files
+        text = summary(result)
+        if mujoco is not None:
+            written, lines = _mujoco_command().outputs(mujoco, result, output, None if args.no_plots else args.renderer)
+            head, _, rest = text.partition("\n")  # the report right under the line naming the plant
+            files, text = written + files, "\n".join([head] + ["  " + line.lstrip() for line in lines] + [rest])
+        if other is not None:
+            ratio = other.metrics()["position_max"] / result.metrics()["position_max"]
+            text += (f"\n  the controller of {other.model} on this plant: max |q - q_d| after the transient "
+                     f"{other.metrics()['position_max']:.3e} (ratio {ratio:.3g})"
+                     + (f"; diverged: {other.diverged}" if other.diverged else "") + " (reported, not judged)")
+            if not args.no_plots:
+                files.insert(0, write_comparison(result, other, output))
+        law_text, law_files = _reported_laws(result, law_runs, laws, output, not args.no_plots)
+        text, files = text + law_text, law_files + files
+        if plain is not None:
+            text += "\n" + load_summary(result, plain)
+            if not args.no_plots:
+                files.insert(0, write_load_comparison(result, plain, output))
+        failures = result.failures()
+        text = "\n".join([text, verdict(result)] + [f"  FAILED: {failure}" for failure in failures])
+        write_recorded(text + "\n", output / f"{spec.name}_summary.txt")
     out = sys.stderr if args.json else sys.stdout
-    print(text, file=out)
-    print(f"  compiled the {precision} controller in {compile_time:.1f} s; wrote "
+    print(text + f"\n  compiled the {precision} controller in {compile_time:.1f} s; wrote "
           + ", ".join(str(f) for f in files), file=out)
     if args.json:
         print(json.dumps(_figures(args, result, files, failures, spec.limits, mujoco,
