@@ -15,7 +15,7 @@ import signal
 import sys
 from pathlib import Path
 
-from .errors import Terminated, UserError, interruption
+from .errors import Terminated, UserError, interruption, pending_interruption
 from .version import __version__
 
 
@@ -359,6 +359,11 @@ def run() -> None:
         status = main()
     except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM through `_terminated`: temporary directories are gone
         sys.exit(TERMINATED_STATUS if isinstance(exc, Terminated) else INTERRUPTED_STATUS)
+    except Exception:  # noqa: BLE001 - an interruption raised inside native code comes back as its failure
+        kind = pending_interruption()  # (CasADi's DM.__array__: "SystemError: ... returned a result with an
+        if kind is None:               # exception set"): the signal's exit status, not a traceback
+            raise
+        sys.exit(TERMINATED_STATUS if issubclass(kind, Terminated) else INTERRUPTED_STATUS)
     if sys.argv[1:2] == ["build"]:
         for stream in (sys.stdout, sys.stderr):
             with contextlib.suppress(OSError):  # a reader that went away (`vsagen build m.yaml | head -0`)

@@ -98,6 +98,11 @@ def deferred_interruptions():
         reraise_interruption()
 
 
+def pending_interruption() -> type[KeyboardInterrupt] | None:
+    """The interruption a signal handler raised that nothing has raised again yet (None: none)."""
+    return _received[-1] if _received else None
+
+
 def reraise_interruption() -> None:
     """Raise again (and forget) the interruption a signal handler raised, if any: called where a native
     call failed, whose failure may be that interruption swallowed."""

@@ -327,3 +327,25 @@ def test_a_signal_while_the_outputs_are_written_is_raised_after_them():
         assert finished == ["the rest of the block"]
     finally:
         signal.signal(signal.SIGTERM, previous)
+
+
+def test_an_interruption_that_native_code_turned_into_an_error_exits_with_the_signal(monkeypatch):
+    """The last fresh-clone CI run: a SIGTERM landing inside CasADi's DM.__array__ came back as `SystemError: ...
+    returned a result with an exception set` and a traceback, exit 1. When a signal was received and not yet
+    raised again, any failure is the signal's: exit 128 + its number."""
+    from vsagen import cli, errors
+
+    def failing():
+        errors.interruption(errors.Terminated)  # what the handler records, before native code swallowed it
+        raise SystemError("<function DM.__array__> returned a result with an exception set")
+    monkeypatch.setattr(cli, "main", failing)
+    monkeypatch.setattr(sys, "argv", ["vsagen", "simulate"])
+    previous = (signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT))
+    try:
+        with pytest.raises(SystemExit) as stopped:
+            cli.run()
+    finally:
+        signal.signal(signal.SIGTERM, previous[0])
+        signal.signal(signal.SIGINT, previous[1])
+        errors._received.clear()
+    assert stopped.value.code == 143
