@@ -58,13 +58,17 @@ def _lqr(model: BuiltModel, side, declared: LawDeclaration) -> tuple:
     return lqr_law(model, side, k), gains, rules
 
 
+def _refused(model: BuiltModel, declared: LawDeclaration, why: str) -> UserError:
+    return UserError(f"the law {declared.name} does not apply to {model.spec.name}: {why}", declared.location,
+                     "Leave it out of control.laws.")
+
+
 def _applicable(module, gains_of, law_of):
     """A law with a rule of where it applies (`module.applies`), its gains and its function."""
     def build(model: BuiltModel, side, declared: LawDeclaration) -> tuple:
         why = module.applies(model, side)
         if why:
-            raise UserError(f"the law {declared.name} does not apply to {model.spec.name}: {why}", declared.location,
-                            "Leave it out of control.laws.")
+            raise _refused(model, declared, why)
         gains, rules = gains_of(model, side, declared)
         return law_of(model, side, dict(gains)), gains, rules
     return build
@@ -79,8 +83,7 @@ BUILDERS = {"feedforward_pd": _pd, "motor_pd": _pd, "lqr": _lqr,
 def _robust_fl(model: BuiltModel, declared: LawDeclaration) -> tuple:
     why = robust_fl.applies(model)
     if why:
-        raise UserError(f"the law robust_fl does not apply to {model.spec.name}: {why}", declared.location,
-                        "Leave it out of control.laws.")
+        raise _refused(model, declared, why)
     gains, rules = robust_fl.robust_gains(model, declared)
     uses = ("controller: u0", "psi: z", "decoupling: Q")
     return robust_fl.robust_fl_law(model, dict(gains)), gains, rules, uses
@@ -89,8 +92,7 @@ def _robust_fl(model: BuiltModel, declared: LawDeclaration) -> tuple:
 def _motor_side_law(model: BuiltModel, declared: LawDeclaration) -> tuple:
     side = motor_side(model)
     if isinstance(side, str):
-        raise UserError(f"the law {declared.name} does not apply to {model.spec.name}: {side}", declared.location,
-                        "Leave it out of control.laws.")
+        raise _refused(model, declared, side)
     return BUILDERS[declared.name](model, side, declared) + (_uses(declared.name, side),)
 
 

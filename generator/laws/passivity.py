@@ -97,9 +97,8 @@ def coupled_decay(a: np.ndarray, b: np.ndarray, rate: float | None, gains: dict,
     return -np.log(radius) * rate if radius > 0 else float("inf")
 
 
-def _held_to_the_arm(model: BuiltModel, side: MotorSide, joint, damping, slow, declared) -> tuple[dict, int]:
-    """The placed gains and the halvings of ω₁ after which the coupled loop decays faster than 1/DECAY."""
-    a, b = linearization(model, side)
+def _held_to_the_arm(model: BuiltModel, a, b, joint, damping, slow, declared) -> tuple[dict, int]:
+    """The placed gains and the halvings of ω₁ after which the coupled loop (A, B) decays faster than 1/DECAY."""
     given = {key: np.array(declared.gain(key)) for key in GAINS if declared.gain(key)}
     for halvings in range(HALVINGS + 1):
         try:
@@ -116,7 +115,7 @@ def _held_to_the_arm(model: BuiltModel, side: MotorSide, joint, damping, slow, d
 def passivity_gains(model: BuiltModel, side: MotorSide, declared: LawDeclaration) -> tuple[tuple, tuple]:
     """The four gains per joint (given, or placed and held to the coupled loop) and their rules."""
     joint = two_mass(model, side)[0]
-    a, _ = linearization(model, side)
+    a, b = linearization(model, side)
     c = side.channels[0]
     damping = -joint.inertia * np.diag(a[c.rate:c.rate + c.size, c.rate:c.rate + c.size])
     coefficients = model.spec.gains.coefficients
@@ -125,7 +124,7 @@ def passivity_gains(model: BuiltModel, side: MotorSide, declared: LawDeclaration
         placed = {key: np.array(declared.gain(key)) for key in GAINS}
         halvings = 0
     else:
-        placed, halvings = _held_to_the_arm(model, side, joint, damping, slow, declared)
+        placed, halvings = _held_to_the_arm(model, a, b, joint, damping, slow, declared)
     halved = f", halved {halvings}x for the coupled loop to decay within {DECAY:g} s" if halvings else ""
     rule = ("placed: (s^2 + 2 s w1 + w1^2)(s^2 + 1.4 w2 s + w2^2), w2 = sqrt(K (1/M_ii + 1/B)), w1 = 2 x the "
             f"tracking poles' magnitude (lowered until 1 + K_T >= 0.5{halved})")

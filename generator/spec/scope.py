@@ -114,18 +114,16 @@ class Scope:
         corner of that box (each axis's ends alone past 6 parameters) and at RANGE_DRAWS seeded points, so
         that (2.5 - m2)**(10**6), 1 at the nominal m2 = 1.5 and inf at 0.75, is refused here and not by a
         traceback of the checks."""
-        free = folded.free_symbols
-        used = [(s, v) for s, v in self.runtime if s in free]
-        if not used:
+        sampled = self.range_values((folded,))
+        if sampled is None:
             return
-        nominal = np.array([v for _, v in used])
-        points = nominal * _range_points(len(used))
-        values = _values_at(folded, [s for s, _ in used], points)
+        symbols, points, values = sampled
+        values = values[:, 0]
         sane = np.isfinite(values) & ((values == 0) | ((np.abs(values) >= MIN_MAGNITUDE) & (np.abs(values) <= MAX_MAGNITUDE)))
         if sane.all():
             return
         bad = int(np.argmin(sane))
-        where = _where([s for s, _ in used], points[bad])
+        where = _where(symbols, points[bad])
         if not math.isfinite(values[bad]):
             raise node.error(f"expression '{shown}' evaluates to {values[bad]} {where}",
                              "Keep the formula finite over that range.")
