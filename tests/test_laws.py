@@ -227,7 +227,7 @@ def test_margins_of_motor_pd_cover_tomei_range():
 @pytest.mark.parametrize("change, where, message", [
     (LAWS_LINE.replace("feedforward_pd", "sliding_mode"), "laws: [", "unknown law 'sliding_mode'"),
     (LAWS_LINE.replace("motor_pd", "feedforward_pd"), "laws: [", "the law 'feedforward_pd' is declared twice"),
-    ("  laws: [feedforward_pd, feedback_linearization]", "laws: [", "the first law must be the family's own"),
+    ("  laws: []", "laws: [", "control.laws is empty"),
     (LAWS_LINE + "\n  gains: {sliding_mode: {kp: 1}}", "sliding_mode:", "unknown key 'sliding_mode'"),
     (LAWS_LINE + "\n  gains: {passivity: {kt: -1}}", "kt: -1", "kt must be in (-1, 1e+09]"),
     (LAWS_LINE + "\n  gains: {lqr: {kp: 1}}", "kp: 1}", "unknown key 'kp'"),

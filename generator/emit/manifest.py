@@ -12,6 +12,7 @@ import casadi as ca
 
 from ..families.model import GUARD_STATUSES, BuiltModel, GeneratedFunction
 from ..spec.expressions import value_at
+from ..spec.laws import OWN_LAW
 from ..spec.outputs import PARAMS
 from ..version import __version__
 from .rate_check import RATE_MISMATCH
@@ -20,15 +21,17 @@ MANIFEST_SCHEMA = "vsagen-manifest/1"
 
 
 def _laws(model: BuiltModel) -> list[dict]:
-    """The manifest's `laws` (DESIGN 9.2): the family's own law (`controller`, or computed_torque on a rigid arm)
-    first, then each declared one (`laws.law.Law.as_dict`)."""
+    """The manifest's `laws` (DESIGN 9.2), in the order of control.laws (the first is `controller`): each
+    declared one (`laws.law.Law.as_dict`) and the family's own (its function `model.own_law`; last when not
+    declared, as it is generated all the same)."""
     spec = model.spec
     rigid = spec.family == "rigid"
-    own = {"name": "computed_torque" if rigid else "feedback_linearization",
-           "function": "computed_torque" if rigid else "controller", "kind": "tracking",
+    own = {"name": OWN_LAW[spec.family], "function": model.own_law, "kind": "tracking",
            "uses": ["inverse_dynamics"] if rigid else ["psi", "alpha", "decoupling"],
            "gains": {"coefficients": [list(c) for c in spec.gains.coefficients]}}
-    return [own] + [law.as_dict() for law in model.laws]
+    entries = {law.name: law.as_dict() for law in model.laws} | {own["name"]: own}
+    order = spec.law_names + (() if own["name"] in spec.law_names else (own["name"],))
+    return [entries[name] for name in order]
 
 
 def _rotors(spec) -> list[dict]:
@@ -86,8 +89,10 @@ def manifest(model: BuiltModel, precision: str, generated: tuple[GeneratedFuncti
         **({"transmissions": list(spec.transmissions)} if spec.transmissions else {}),
         **({"modes": model.modes} if model.modes is not None else {}),
         **({"disturbance": model.disturbance} if model.disturbance is not None else {}),
-        **({"control_rate_hz": spec.control_rate, "controller": "sampled"} if model.has("controller_continuous")
-           else {"controller": "continuous"} if model.has("controller") else {}),
+        **({"control_rate_hz": spec.control_rate} if model.has("controller_continuous") else {}),
+        # what `controller` is: feedback linearization "sampled" or "continuous", or the first declared law's name
+        **({"controller": spec.controller_law or ("sampled" if model.has("controller_continuous") else "continuous")}
+           if model.has("controller") else {}),
         **({"rate_check": checked["manifest"]} if checked else {}),
         "compensate_load": spec.compensate_load,  # controller and feedforward take tau_ext_hat
         **({"limits": {limit.name: {"bound": list(limit.bound), "joints": list(limit.joints),

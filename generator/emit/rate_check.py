@@ -19,21 +19,23 @@ from .cprinter import literal, real_type
 
 RATE_TOLERANCE = 1e-6
 RATE_MISMATCH = ("rate_mismatch", 8)  # the status controller_checked returns (after the guard statuses)
-CHECKED = "controller"  # the law checked: the sampled one (its continuous form has no period)
 
 
-def rate_check(model: str, rate: float | None, functions: list[dict], precision: str) -> dict | None:
+def rate_check(model: str, rate: float | None, functions: list[dict], precision: str,
+               checked: str = "controller") -> dict | None:
     """What the templates print of the rate check, or None for a model without a sampled law;
-    `functions` are the function data of the build (the controller's flat parameters among them)."""
-    law = next((f for f in functions if f["name"] == CHECKED), None)
-    if rate is None or law is None or not any(f["name"] == f"{CHECKED}_continuous" for f in functions):
+    `functions` are the function data of the build (the controller's flat parameters among them), `checked`
+    the sampled law's function (`controller`, or `controller_feedback_linearization` where `controller` is
+    another declared law: its continuous form, `controller_continuous`, has no period)."""
+    law = next((f for f in functions if f["name"] == checked), None)
+    if rate is None or law is None or not any(f["name"] == "controller_continuous" for f in functions):
         return None
     names = [i["name"] for i in law["inputs"]] + [o["name"] for o in law["outputs"]] + ["work"]
-    return {"law": CHECKED, "symbol": f"{model}_{CHECKED}_checked", "flat_symbol": f"{law['symbol']}_flat",
+    return {"law": checked, "symbol": f"{model}_{checked}_checked", "flat_symbol": f"{law['symbol']}_flat",
             "guard": law["guard"], "status": RATE_MISMATCH[0].upper(),
             "parameters": f"{real_type(model)} dt, {law['flat_parameters']}", "arguments": ", ".join(names),
             "rate": literal(rate, precision), "period": literal(1.0 / rate, precision),
             "tolerance": literal(RATE_TOLERANCE, precision), "fabs": "fabsf" if precision == "float" else "fabs",
-            "manifest": {"symbol": f"{model}_{CHECKED}_checked", "law": CHECKED, "rate_hz": rate,
+            "manifest": {"symbol": f"{model}_{checked}_checked", "law": checked, "rate_hz": rate,
                          "period_s": 1.0 / rate, "relative_tolerance": RATE_TOLERANCE,
                          "status": RATE_MISMATCH[0]}}

@@ -27,12 +27,12 @@ from dataclasses import dataclass
 
 import casadi as ca
 
-from ..families.model import GeneratedFunction, Step
+from ..families.model import OWN_CONTROLLER, GeneratedFunction, Step
 from ..families.tape import algorithm
 from ..spec.outputs import PARAMS
 from .cprinter import ARITY
 
-LAWS = ("linearizing_control", "controller", "controller_continuous")
+LAWS = ("linearizing_control", "controller", "controller_continuous", OWN_CONTROLLER)
 STATE_TERMS = "state_terms"
 SLACK = 0.05
 FIXED = ("x", PARAMS)

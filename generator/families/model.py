@@ -75,6 +75,9 @@ class GeneratedFunction:
         return tuple((f.name_out(i), f.size1_out(i), f.size2_out(i)) for i in range(f.n_out()))
 
 
+OWN_CONTROLLER = "controller_feedback_linearization"  # feedback linearization where `controller` is another law
+
+
 @dataclass(frozen=True)
 class BuiltModel:
     spec: ModelSpec
@@ -104,6 +107,14 @@ class BuiltModel:
 
     def has(self, name: str) -> bool:
         return any(g.name == name for g in self.functions)
+
+    @property
+    def own_law(self) -> str:
+        """The generated function of the family's own law: `computed_torque` on a rigid arm, else `controller`,
+        or `controller_feedback_linearization` once the laws stage made another declared law `controller`."""
+        if self.spec.family == "rigid":
+            return "computed_torque"
+        return OWN_CONTROLLER if self.has(OWN_CONTROLLER) else "controller"
 
     @property
     def z_map(self) -> tuple[dict, ...]:

@@ -15,9 +15,11 @@ from __future__ import annotations
 
 import dataclasses
 
+import casadi as ca
+
 from ..errors import UserError
 from ..families import build_model as build_family_model
-from ..families.model import BuiltModel
+from ..families.model import OWN_CONTROLLER, BuiltModel, GeneratedFunction, Step, compose
 from ..families.samples import check_finite
 from ..spec.laws import LawDeclaration
 from ..spec.schema import ModelSpec
@@ -27,7 +29,7 @@ from .law import Law
 from . import composite, passivity, robust_fl
 from .lqr import SCALES, lqr_gain, lqr_law
 from .motor_side import motor_side
-from .sampled import with_sampled_controller
+from .sampled import recalled, renamed, with_sampled_controller
 from .pd import pd_law
 
 KINDS = {"feedforward_pd": "tracking", "motor_pd": "regulation", "lqr": "tracking", "passivity": "tracking",
@@ -110,14 +112,52 @@ def with_laws(model: BuiltModel) -> BuiltModel:
     return dataclasses.replace(model, functions=model.functions + tuple(functions), laws=tuple(laws))
 
 
+def _calling(name: str, law: GeneratedFunction) -> GeneratedFunction:
+    """`name` as `law` itself: a composed law's calls (of the bodies it calls), a plain one's body called once
+    (its inputs, outputs and domain conditions); either way its C holds no second copy of the law."""
+    if law.steps:
+        return dataclasses.replace(renamed(law, name), equation=f"{law.name}: the first of control.laws")
+    f = law.function
+    inputs = [(f.name_in(i), ca.SX.sym(f.name_in(i), f.sparsity_in(i))) for i in range(f.n_in())]
+    step = Step(f, tuple(f.name_in()), tuple(f.name_out()), callee=law.name)
+
+    def guards(values: dict) -> list:
+        if law.guard is None:
+            return []
+        at = [values[n] for n in f.name_in()]
+        double, single = law.guard.call(at), (law.float_guard or law.guard).call(at)
+        return [(status, {"double": d, "float": s} if law.float_guard is not None else d)
+                for status, d, s in zip(law.guard.name_out(), double, single)]
+    return compose(name, inputs, [step], list(f.name_out()), f"{law.name}: the first of control.laws", guards)
+
+
+def with_first_law(model: BuiltModel) -> BuiltModel:
+    """`controller` = the first declared law (DESIGN 9.2), the function firmware calls. With another law L
+    first, the family's own law is emitted as `controller_feedback_linearization` (the calls of its body
+    follow it; computed_torque keeps its name) and `controller` is one call of `controller_<L>`'s body,
+    placed after it. Without that (the own law first, or no control.laws) the model is unchanged."""
+    first = model.spec.controller_law
+    if not first:
+        return model
+    functions = model.functions
+    if model.own_law == "controller":
+        functions = recalled(tuple(renamed(g, OWN_CONTROLLER) if g.name == "controller" else g for g in functions),
+                             {"controller": OWN_CONTROLLER})
+    target = next(law.function for law in model.laws if law.name == first)
+    law = next(g for g in functions if g.name == target)
+    alias = _calling("controller", law)
+    return dataclasses.replace(model, functions=tuple(
+        f for g in functions for f in ((g, alias) if g.name == target else (g,))))
+
+
 def own_laws(model: BuiltModel) -> BuiltModel:
     """The laws of the family's model: its sampled controller where a rate is known, the adaptive law where
     declared, then the laws of `control.laws` (`with_laws`, on the sampled model: robust_fl adds to its
-    continuous law)."""
+    continuous law), the first of them `controller` (`with_first_law`)."""
     model = with_adaptive(model)
     if model.spec.control_rate is not None and model.has("controller"):
         model = with_sampled_controller(model, model.spec.control_rate)
-    return with_laws(model)
+    return with_first_law(with_laws(model))
 
 
 def build_model(spec: ModelSpec) -> BuiltModel:

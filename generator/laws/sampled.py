@@ -46,9 +46,8 @@ CONTINUOUS = "controller_continuous"
 
 
 def renamed(generated: GeneratedFunction, name: str) -> GeneratedFunction:
-    """The same function (and guards) under another name (a plain one: a composition's steps would
-    still call the old bodies). The copy evaluates the CSE-reduced algorithm once, so it is as reduced."""
-    assert not generated.steps, f"{generated.name} is composed"
+    """The same function (and guards) under another name; a composition keeps its steps, which call the
+    bodies they called. The copy evaluates the CSE-reduced algorithm once, so it is as reduced."""
     def copy(f: ca.Function | None, to: str) -> ca.Function | None:
         if f is None:
             return None
@@ -59,8 +58,8 @@ def renamed(generated: GeneratedFunction, name: str) -> GeneratedFunction:
                                float_guard=copy(generated.float_guard, f"{name}_guard"))
 
 
-def sampled_controller(model: BuiltModel, rate: float) -> GeneratedFunction:
-    """`controller(x, jets…[, p]) -> u`, the sampled law for T = 1 / rate, from the model's
+def sampled_controller(model: BuiltModel, rate: float, called: str = "controller") -> GeneratedFunction:
+    """`controller(x, jets…[, p]) -> u` (or `called`), the sampled law for T = 1 / rate, from the model's
     `controller_continuous` (c) and `dynamics` (f; `dynamics_load` at τ̂_ext for a compensated law), as
     two calls: the prediction (x_mid, J(t + T/2)) with u_0 = c(x, J) and f(x, u_0) in one body (f
     shares c's multibody terms at q: 45 more operations on the Panda elastic, 1,937 alone), then
@@ -88,7 +87,7 @@ def sampled_controller(model: BuiltModel, rate: float) -> GeneratedFunction:
     at_middle = tuple("~x_mid" if name == "x" else f"~{name}_mid" if name in where else name for name in names)
     steps = [Step(prediction, tuple(names), ("~x_mid", *(f"~{j}_mid" for j in jets))),
              Step(controller, at_middle, (controller.name_out(0),), CONTINUOUS)]
-    return compose("controller", list(zip(names, symbols)), steps, [controller.name_out(0)],
+    return compose(called, list(zip(names, symbols)), steps, [controller.name_out(0)],
                    f"u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by "
                    f"T/2), T = 1/{rate:g} s: the continuous law at the middle of the zero-order hold",
                    lambda values: _guards(law, symbols, [values[name] for name in at_middle]))
@@ -108,28 +107,30 @@ def _guards(law: GeneratedFunction, at_sample: list[ca.SX], at_middle: list[ca.S
 
 
 def with_sampled_controller(model: BuiltModel, rate: float) -> BuiltModel:
-    """The model with `controller` the sampled law for `rate` and the continuous law renamed
-    `controller_continuous` (in its place; the sampled law just before it)."""
+    """The model with its own law (`controller`, or `model.own_law`) the sampled law for `rate` and the
+    continuous law renamed `controller_continuous` (in its place; the sampled law just before it)."""
+    own = model.own_law
     functions: list[GeneratedFunction] = []
     for g in continuous_only(model).functions:
-        functions += [renamed(g, CONTINUOUS)] if g.name == "controller" else [g]
-    staged = dataclasses.replace(model, functions=_recalled(tuple(functions), {"controller": CONTINUOUS}),
+        functions += [renamed(g, CONTINUOUS)] if g.name == own else [g]
+    staged = dataclasses.replace(model, functions=recalled(tuple(functions), {own: CONTINUOUS}),
                                  spec=dataclasses.replace(model.spec, control_rate=rate))
-    law = sampled_controller(staged, rate)
+    law = sampled_controller(staged, rate, own)
     return dataclasses.replace(staged, functions=tuple(
         f for g in staged.functions for f in ((law, g) if g.name == CONTINUOUS else (g,))))
 
 
 def continuous_only(model: BuiltModel) -> BuiltModel:
-    """The model as its family built it: `controller` the continuous law, no sampled one."""
+    """The model as its family built it: its own law (`controller`, or `model.own_law`) the continuous law,
+    no sampled one."""
     if not model.has(CONTINUOUS):
         return model
-    functions = tuple(renamed(g, "controller") if g.name == CONTINUOUS else g
-                      for g in model.functions if g.name != "controller")
-    return dataclasses.replace(model, functions=_recalled(functions, {CONTINUOUS: "controller"}))
+    own = model.own_law
+    functions = tuple(renamed(g, own) if g.name == CONTINUOUS else g for g in model.functions if g.name != own)
+    return dataclasses.replace(model, functions=recalled(functions, {CONTINUOUS: own}))
 
 
-def _recalled(functions: tuple[GeneratedFunction, ...], renames: dict[str, str]) -> tuple[GeneratedFunction, ...]:
+def recalled(functions: tuple[GeneratedFunction, ...], renames: dict[str, str]) -> tuple[GeneratedFunction, ...]:
     """The composed functions' calls of a renamed body (a law built on the continuous one, robust_fl) pointed at
     its new name and Function (the same math: `renamed`)."""
     bodies = {g.name: g.function for g in functions}

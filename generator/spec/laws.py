@@ -2,13 +2,14 @@
 
     control:
       tracking: {poles: [-20, -20, -20, -20]}
-      laws: [feedback_linearization, feedforward_pd, motor_pd]   # the family's own law first
+      laws: [feedforward_pd, feedback_linearization, motor_pd]   # the first is `controller`
       gains:
         feedforward_pd: {kp: [900, 900, 700, 700, 250, 250, 250], kd: 30}
         motor_pd: {omega: 60, zeta: 1.0}
 
 Each law L beyond the family's own (feedback linearization; computed torque on a rigid arm) is the
-generated function `controller_<L>`. Its gains are a per-joint `kp`, `kd` (a number for every joint, or
+generated function `controller_<L>`; the first declared one is also `controller`, the function firmware
+calls (the family's own law first, or not declared: `controller` is its law, as without the section). Its gains are a per-joint `kp`, `kd` (a number for every joint, or
 one per joint), or the motor loop's natural frequency `omega` (rad/s) and damping `zeta`, from which
 the laws stage derives kp and kd with each joint's motor inertia; `kp_k`, `kd_k` (a vsa's stiffness
 k) and `kp_s`, `kd_s` (an antagonistic pair's s) those of the stiffness channel. What is not given is
@@ -89,13 +90,14 @@ def _gains(law: str, node: Node, n: int) -> tuple[tuple[str, tuple[float, ...]],
                   _numbers(item, n, key, bounds.get(key, MAX_GAIN))) for key, item in fields.items())
 
 
-def parse(node: Node | None, family: str, n: int) -> tuple[LawDeclaration, ...]:
-    """The declared laws beyond the family's own (empty when `control.laws` is not given)."""
+def parse(node: Node | None, family: str, n: int) -> tuple[tuple[LawDeclaration, ...], tuple[str, ...]]:
+    """The declared laws beyond the family's own (empty when `control.laws` is not given), and the names of
+    every declared law in order (the first is `controller`; the family's own among them where declared)."""
     fields = dict(node.entries()) if node is not None and node.is_mapping() else {}
     if "laws" not in fields:
         if "gains" in fields:
             raise fields["gains"].error("control.gains are the gains of the laws of control.laws, which is not given")
-        return ()
+        return (), ()
     own, items = OWN_LAW[family], fields["laws"].sequence()
     names = [item.string() for item in items]
     known = (own, *EXTRA_LAWS)
@@ -104,10 +106,10 @@ def parse(node: Node | None, family: str, n: int) -> tuple[LawDeclaration, ...]:
             raise item.error(f"unknown law '{name}' for the {family} family", f"The laws: {', '.join(known)}.")
         if names.count(name) > 1:
             raise item.error(f"the law '{name}' is declared twice")
-    if not names or names[0] != own:
-        where = items[0] if items else fields["laws"]
-        raise where.error(f"the first law must be the family's own, {own}: it is `controller`, the function "
-                          "every firmware built for this model calls")
-    given = fields["gains"].mapping(tuple(names[1:])) if "gains" in fields else {}
-    return tuple(LawDeclaration(name, _gains(name, given[name], n) if name in given else (), item.location)
-                 for item, name in zip(items[1:], names[1:]))
+    if not names:
+        raise fields["laws"].error("control.laws is empty: name at least one law (the first is `controller`)")
+    extra = [(item, name) for item, name in zip(items, names) if name != own]
+    given = fields["gains"].mapping(tuple(name for _, name in extra)) if "gains" in fields else {}
+    declared = tuple(LawDeclaration(name, _gains(name, given[name], n) if name in given else (), item.location)
+                     for item, name in extra)
+    return declared, tuple(names)

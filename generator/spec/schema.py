@@ -28,6 +28,7 @@ from .control import compensate_load
 from .control import gains as control_gains
 from .control import rate as control_rate
 from .laws import LawDeclaration
+from .laws import OWN_LAW
 from .laws import parse as declared_laws
 from .expressions import CONSTANTS, FUNCTIONS
 from .files import read_input
@@ -75,10 +76,18 @@ class ModelSpec:
     adaptive: AdaptiveGains | None = None  # control.adaptive: the Slotine–Li law's gains (rigid)
     uncertainty: Uncertainty = Uncertainty()  # how far the real robot may be from the model (DESIGN 9.1)
     laws: tuple[LawDeclaration, ...] = ()  # control.laws beyond the family's own, with their given gains (DESIGN 9.2)
+    law_names: tuple[str, ...] = ()  # every law of control.laws in order, the family's own included where declared
 
     @property
     def n(self) -> int:
         return len(self.joint_names)
+
+    @property
+    def controller_law(self) -> str:
+        """The first of control.laws when it is not the family's own law, else "": `controller` is that law
+        (DESIGN 9.2), and the family's own is emitted under its name (`controller_feedback_linearization`)."""
+        first = self.law_names[0] if self.law_names else ""
+        return "" if first in ("", OWN_LAW[self.family]) else first
 
     @property
     def joint_kinds(self) -> tuple[str, ...]:
@@ -296,6 +305,7 @@ def load_spec(path: Path, runtime_values: Mapping[str, float] | None = None) -> 
     experiment = experiments.parse(fields.get("experiment"), family, n, tuple(s.name for s, _ in scope.runtime),
                                    dict(ranges), tuple((o.name, o.size) for o in declared),
                                    kinds.count("vsa") if family == "mixed" else None)
+    laws, law_names = declared_laws(fields.get("control"), family, n)
     spec = ModelSpec(
         name=name, family=family, source=path.name, path=str(path),
         source_sha256=hashlib.sha256(data).hexdigest(),
@@ -312,7 +322,7 @@ def load_spec(path: Path, runtime_values: Mapping[str, float] | None = None) -> 
         transmissions=kinds if family == "mixed" else (),
         urdf_sha256=urdf_sha256,
         adaptive=adaptive_gains(fields.get("control"), family, n, len(scope.runtime)),
-        laws=declared_laws(fields.get("control"), family, n),
+        laws=laws, law_names=law_names,
     )
     if runtime_values:  # the door for other values (its uncertainty intervals are relative to the declared ones)
         return spec

@@ -42,7 +42,7 @@ from ..spec.robot import Tree
 from ..spec.scope import CHECKED_SCALE
 from ..spec.uncertainty import Uncertainty, applicable
 from .rest_states import model_experiment, rest_states
-from .sampled_map import LAW_LABELS, SampledMap, law_name, model_laws
+from .sampled_map import LAWS, SampledMap, law_name, model_laws
 
 UP, DOWN = 1.0, 0.9  # caps of δ₊ and δ₋ for factors: [0.1, 2]
 SCAN = 8
@@ -105,7 +105,7 @@ class Margins:
 def refusal(model: BuiltModel, experiment: Experiment) -> str | None:
     """Why the margins of `model` cannot be computed (None: they can)."""
     spec = model.spec
-    if not any(model.has(name) for name in LAW_LABELS):
+    if not any(model.has(name) for name in LAWS):
         return "the model has no control law"
     if spec.compensate_load:
         return "the load-compensating law's momentum observer is not part of the linearized loop yet"

@@ -28,12 +28,13 @@ import numpy as np
 from ..errors import UserError
 from ..families.load import LOAD_INPUT
 from ..families.model import BuiltModel
+from ..laws.sampled import CONTINUOUS
+from ..spec.laws import OWN_LAW
 from ..spec.outputs import PARAMS
 
 STEP_OMEGA = 0.25  # ω_max h of an RK4 substep
 MAX_SUBSTEPS = 1000  # beyond: the plant is too stiff to be the robot (the loop counts as unstable)
 LAWS = ("controller", "computed_torque")
-LAW_LABELS = {"controller": "feedback_linearization", "computed_torque": "computed_torque"}  # the laws' names
 
 
 def law_name(model: BuiltModel) -> str:
@@ -46,10 +47,27 @@ def law_name(model: BuiltModel) -> str:
 
 
 def model_laws(model: BuiltModel) -> tuple[tuple[str, str], ...]:
-    """(name, generated function) of every law of `model`: the family's own first (`law_name`), then those of
-    the laws stage (`controller_<name>`)."""
-    own = law_name(model)
-    return ((LAW_LABELS[own], own),) + tuple((law.name, law.function) for law in model.laws)
+    """(name, generated function) of every law of `model`, in the order of control.laws (the first is the one
+    `law_name` runs): those of the laws stage (`controller_<name>`) and the family's own (`model.own_law`: the
+    only one without control.laws, last where not declared). The first law's function is `controller` itself,
+    which the firmware runs."""
+    law_name(model)
+    spec = model.spec
+    own = OWN_LAW[spec.family]
+    functions = {law.name: law.function for law in model.laws} | {own: model.own_law}
+    order = spec.law_names + (() if own in spec.law_names else (own,))
+    return tuple((name, "controller" if k == 0 and spec.controller_law else functions[name])
+                 for k, name in enumerate(order))
+
+
+def law_label(model: BuiltModel, law: str) -> str:
+    """What ran, for the report: feedback linearization as "sampled" or "continuous", a declared law by its
+    function (`controller` that is another declared law: `controller_<law>`), computed_torque by its name."""
+    if law == "controller" and model.spec.controller_law:
+        return f"controller_{model.spec.controller_law}"
+    if law == model.own_law and law != "computed_torque":
+        return "sampled" if model.has(CONTINUOUS) else "continuous"
+    return law
 
 
 def _call(function: ca.Function, args: list, p) -> list:

@@ -164,9 +164,25 @@ def _clipped(model: BuiltModel, u: np.ndarray) -> np.ndarray:
     return out
 
 
+def _first_law(call, model: BuiltModel, sampler: Sampler, samples: int) -> list:
+    """`controller` = controller_<L> of the first declared law L, at seeded inputs (in C: the firmware's
+    function is that law), where control.laws names another law than the family's own first."""
+    first = model.spec.controller_law
+    if not first:
+        return []
+    law = next(law.function for law in model.laws if law.name == first)
+    inputs = [(name, rows) for name, rows, _ in model.generated(law).inputs if name not in ("x", PARAMS)]
+    errors = []
+    for _ in range(samples):
+        x, p = sampler.state(), sampler.parameters()
+        values = [sampler.value(name, rows) for name, rows in inputs]
+        errors.append(relative_error(call("controller", x, *values, p=p)[0], call(law, x, *values, p=p)[0]))
+    return [measured(f"controller = {law} (the first of control.laws)", worst(errors), IDENTITY_TOLERANCE)]
+
+
 def laws(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) -> list:
     call = caller(lib, model)
-    results = []
+    results = _first_law(call, model, sampler, samples)
     for law in model.laws:
         if law.name == "robust_fl":
             results += _robust_fl(call, model, law, sampler, samples)

@@ -19,7 +19,7 @@ from .results import measured, relative_error, worst
 
 def sampled(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) -> list:
     period = 1.0 / model.spec.control_rate
-    generated = next(g for g in model.functions if g.name == "controller")
+    generated = model.generated(model.own_law)  # the sampled feedback-linearization law
     names = [name for name, _, _ in generated.inputs]
     where = model.jet_positions
     call = caller(lib, model)
@@ -39,6 +39,6 @@ def sampled(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) -> 
         moved = shifted(jets, period / 2)
         composed = [predicted if n == "x" else moved[where[n][0]][where[n][1]] if n in where else args[n]
                     for n in names if n != PARAMS]
-        return relative_error(call("controller", *inputs, p=p)[0], call(CONTINUOUS, *composed, p=p)[0])
-    return [measured(f"controller = {CONTINUOUS} at x + T/2 dynamics, jets shifted by T/2",
+        return relative_error(call(generated.name, *inputs, p=p)[0], call(CONTINUOUS, *composed, p=p)[0])
+    return [measured(f"{generated.name} = {CONTINUOUS} at x + T/2 dynamics, jets shifted by T/2",
                      worst(error() for _ in range(samples)), IDENTITY_TOLERANCE)]

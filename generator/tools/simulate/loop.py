@@ -20,6 +20,7 @@ from ...spec.experiment import STIFFNESS_KEY, Experiment
 from ...spec.outputs import PARAMS, component_names, jet_names
 from ...verify.ccompile import Library
 from ..feedforward import heun_step
+from ..sampled_map import law_label
 from .metrics import Result, run_units
 from .plant import PLANT_TOLERANCE, Plant, build_plant, initial_state, mismatched_plant, offset_state
 
@@ -395,6 +396,5 @@ def result_of(model: BuiltModel, experiment: Experiment, library: Library, setup
                   controller.tau_hat[:done] if controller.observer else None,
                   {k: np.array(v[:done]) for k, v in controller.ff_records.items()}, controller.calls, trace.wall,
                   trace.t_ctrl, trace.t_plant, trace.diverged, x_names, u_names,
-                  component_names(spec.outputs, spec.joint_names),
-                  ("sampled" if model.has(CONTINUOUS) else "continuous") if controller.law == "controller" else controller.law,
+                  component_names(spec.outputs, spec.joint_names), law_label(model, controller.law),
                   trace.description, run_units(spec))
