@@ -13,6 +13,8 @@ parameters:
   d2: 0.1
 runtime_parameters:
   m2: 1.5          # kg, link 2 with its payload: input params of every function
+  kappa1: 1.0      # the springs' stiffness scale of each joint (antagonistic.stiffness_scale), estimated
+  kappa2: 1.0      # on line by control.estimate: the real springs are known to ~10 %
 gravity: [0, -9.81, 0]
 links:
   - name: link1
@@ -43,12 +45,16 @@ antagonistic:
   motor_inertia: [0.01, 0.008]   # B, kg m^2 per motor
   transmission: exponential      # f = exp(a s), g = b sinh(c (q - p)), h = d (cosh(c (q - p)) exp(a s) - 1)
   preset_parameters: {a: 1.0, b: 5.0, c: 2.0, d: 0.1}
+  stiffness_scale: [kappa1, kappa2]   # F(s) g and h times kappa_i (sigma too)
 control:
   # laws beside feedback linearization (controller_<law>): the feedforward with a PD on each motor channel,
   # the PD with gravity compensation, and the LQ state feedback; their gains derived from the model (vsagen info)
   laws: [feedback_linearization, feedforward_pd, motor_pd, lqr]
   tracking: {poles: [-25, -25, [-20, 15]]}
   stiffness_tracking: {poles: [-30, -30]}
+  # kappa by recursive least squares on the motors' rows of the dynamics (parameter_estimator_step): the
+  # laws run at the estimate, so the stiffness the springs really give is sigma_d
+  estimate: {params: [kappa1, kappa2]}
   compensate_load: true          # controller and feedforward take tau_ext_hat, the momentum observer's estimate
 # `vsagen simulate` default: position and stiffness tracking; the momentum observer runs alongside and
 # its estimate feeds the compensated laws (try --load 0.5,-0.3 for an external torque step: the run

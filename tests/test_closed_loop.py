@@ -59,7 +59,8 @@ def compiled(name: str, model, tmp_path_factory):
         files = rendered.as_dict()
         work = tmp_path_factory.mktemp(f"closed-loop-{name}")
         upper = model.spec.name.upper()
-        called = ("CONTROLLER", "COMPUTED_TORQUE", "FEEDFORWARD", "OBSERVER_INIT", "OBSERVER_STEP", "COMPENSATOR_STEP")
+        called = ("CONTROLLER", "COMPUTED_TORQUE", "FEEDFORWARD", "OBSERVER_INIT", "OBSERVER_STEP", "COMPENSATOR_STEP",
+                  "PARAMETER_ESTIMATOR_INIT", "PARAMETER_ESTIMATOR_STEP")
         select = "".join(f"#define {upper}_{item}\n" for item in ("SELECT",) + tuple(f"WITH_{c}" for c in called))
         (work / f"{model.spec.name}.h").write_text(files[f"{model.spec.name}.h"], encoding="utf-8")
         (work / f"{model.spec.name}.c").write_text(select + files[f"{model.spec.name}.c"], encoding="utf-8")

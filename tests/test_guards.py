@@ -134,10 +134,10 @@ def test_exponential_feedforward_outside_domain(exponential):
     q_jet = [np.array([0.2, 0.1]), np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n)]
     sigma_jet = [np.array([1.0, 1.0]), np.zeros(n), np.zeros(n)]  # gravity torque ~ 10 N m > σ/c = 0.5
     no_load = np.zeros(n)  # tau_ext_hat (the model compensates the load)
-    code, outputs = library.call_flat("feedforward", *q_jet, *sigma_jet, no_load, np.array([1.5]))
+    code, outputs = library.call_flat("feedforward", *q_jet, *sigma_jet, no_load, np.array(model.parameter_defaults))
     assert code == GUARD_STATUSES["outside_domain"] and _untouched(outputs)
     sigma_jet[0] = np.array([120.0, 120.0])
-    code, outputs = library.call_flat("feedforward", *q_jet, *sigma_jet, no_load, np.array([1.5]))
+    code, outputs = library.call_flat("feedforward", *q_jet, *sigma_jet, no_load, np.array(model.parameter_defaults))
     assert code == 0
 
 
@@ -147,10 +147,10 @@ def test_exponential_cosh_overflow_is_a_status(exponential):
     n = model.spec.n
     x = np.concatenate([np.array([0.1, 0.2]), np.zeros(n), np.array([-400.0, 0.2]), np.zeros(n),
                         np.array([2.0, 2.0]), np.zeros(n)])
-    code, outputs = library.call_flat("psi", x, np.array([1.5]))
+    code, outputs = library.call_flat("psi", x, np.array(model.parameter_defaults))
     assert code == NONFINITE_OUTPUT and _untouched(outputs)
     code, outputs = library.call_flat("controller", x, *[np.zeros(n)] * 5, np.array([100.0, 100.0]),
-                                      np.zeros(n), np.zeros(n), np.zeros(n), np.array([1.5]))
+                                      np.zeros(n), np.zeros(n), np.zeros(n), np.array(model.parameter_defaults))
     assert code != 0 and _untouched(outputs)
 
 
@@ -161,7 +161,7 @@ def test_cubic_singular_point_is_refused(tmp_path):
     n = model.spec.n
     x = np.concatenate([np.array([0.1, 0.2]), np.zeros(n), np.array([0.05, 0.2]), np.zeros(n),
                         np.array([-1.0, 1.0]), np.zeros(n)])
-    code, outputs = library.call_flat("linearizing_control", x, np.zeros(2 * n), np.array([1.5]))
+    code, outputs = library.call_flat("linearizing_control", x, np.zeros(2 * n), np.array(model.parameter_defaults))
     assert code == GUARD_STATUSES["singular_decoupling"] and _untouched(outputs)
 
 
@@ -178,5 +178,5 @@ def test_custom_newton_not_converging_is_refused(tmp_path):
     n = model.spec.n
     q_jet = [np.array([0.2, 0.1]), np.zeros(n), np.array([3.0, -2.0]), np.zeros(n), np.zeros(n)]
     sigma_jet = [np.array([30.0, 35.0]), np.zeros(n), np.zeros(n)]
-    code, outputs = library.call_flat("feedforward", *q_jet, *sigma_jet, np.array([1.5]))
+    code, outputs = library.call_flat("feedforward", *q_jet, *sigma_jet, np.array(model.parameter_defaults))
     assert code == GUARD_STATUSES["not_converged"] and _untouched(outputs)

@@ -24,7 +24,7 @@ MODELS = ["planar2_rigid", "planar2_elastic", "planar2_vsa", "planar2_vsa_second
 
 def _run(name: str, dt: float, euler: bool = False) -> float:
     model = built(ROOT / "models" / f"{name}.yaml")
-    n, p = model.spec.n, list(model.parameter_defaults)
+    n, p = model.spec.n, [np.array(model.parameter_defaults)] if model.parameter_defaults else []
     sampler = Sampler(model.spec, seed=5, extra=model.extra_state)
     x = at_rest(model, sampler.state())
     u = np.zeros(model.function("dynamics").size1_in(1))

@@ -60,7 +60,7 @@ extern "C" {
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_RATE_MISMATCH 8
 
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_N 2
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_NP 1
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_NP 3
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_NX 12
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_NU 4
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_NY 4
@@ -89,21 +89,21 @@ extern "C" {
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_SZ_WORK_MAX 32
 
 /* dynamics: dx = f(x) + G(x) u: M ddq + N + F(s) g(q - p) = 0, 2B ddp + F(s) g(p - q) = tau, B dds + h(q - p, s) = tau_k; motor coordinates: p = (theta_a - theta_b)/2, s = theta_a + theta_b, tau = tau_a - tau_b, tau_k = tau_a + tau_b, so theta_a = s/2 + p, theta_b = s/2 - p, tau_a = (tau_k + tau)/2, tau_b = (tau_k - tau)/2
- * inputs: x[12], u[4], params[1]
+ * inputs: x[12], u[4], params[3]
  * outputs: dx[12]
- * operations: 165
- * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_SZ_WORK = 12 reals (96 bytes, flat); 21 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_STACK_BOUND = 776 bytes for the flat call, excluding libm
- * float: relative error 1.6e-07, 6.8 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * operations: 171
+ * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_SZ_WORK = 12 reals (96 bytes, flat); 22 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_STACK_BOUND = 824 bytes for the flat call, excluding libm
+ * float: relative error 1.1e-07, 7.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_SZ_ARG 3
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_SZ_WORK 12
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_STACK_BOUND 776
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_STACK_BOUND 824
 int planar2_antagonistic_exponential_dynamics(const planar2_antagonistic_exponential_real** arg, planar2_antagonistic_exponential_real** res, planar2_antagonistic_exponential_int* iw, planar2_antagonistic_exponential_real* w, int mem);
-int planar2_antagonistic_exponential_dynamics_flat(const planar2_antagonistic_exponential_real x[12], const planar2_antagonistic_exponential_real u[4], const planar2_antagonistic_exponential_real params[1], planar2_antagonistic_exponential_real dx[12], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_SZ_WORK]);
+int planar2_antagonistic_exponential_dynamics_flat(const planar2_antagonistic_exponential_real x[12], const planar2_antagonistic_exponential_real u[4], const planar2_antagonistic_exponential_real params[3], planar2_antagonistic_exponential_real dx[12], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_SZ_WORK]);
 int planar2_antagonistic_exponential_dynamics_work(planar2_antagonistic_exponential_int* sz_arg, planar2_antagonistic_exponential_int* sz_res, planar2_antagonistic_exponential_int* sz_iw, planar2_antagonistic_exponential_int* sz_w);
 planar2_antagonistic_exponential_int planar2_antagonistic_exponential_dynamics_n_in(void);
 planar2_antagonistic_exponential_int planar2_antagonistic_exponential_dynamics_n_out(void);
@@ -112,22 +112,70 @@ const char* planar2_antagonistic_exponential_dynamics_name_out(planar2_antagonis
 const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_dynamics_sparsity_in(planar2_antagonistic_exponential_int i);
 const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_dynamics_sparsity_out(planar2_antagonistic_exponential_int i);
 
+/* parameter_estimator_init: e = [x; theta0; vec diag((0.5 theta0)^2)], theta0 the params' kappa1, kappa2
+ * inputs: x[12], params[3]
+ * outputs: e[18]
+ * operations: 38
+ * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_PARAMETER_ESTIMATOR_INIT_SZ_WORK = 18 reals (144 bytes, flat); 2 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_PARAMETER_ESTIMATOR_INIT_STACK_BOUND = 504 bytes for the flat call, excluding libm
+ * float: relative error 6.0e-08, 7.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ */
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PARAMETER_ESTIMATOR_INIT_SZ_ARG 2
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PARAMETER_ESTIMATOR_INIT_SZ_RES 1
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PARAMETER_ESTIMATOR_INIT_SZ_IW 0
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PARAMETER_ESTIMATOR_INIT_SZ_W 0
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PARAMETER_ESTIMATOR_INIT_SZ_WORK 18
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PARAMETER_ESTIMATOR_INIT_STACK_BOUND 504
+int planar2_antagonistic_exponential_parameter_estimator_init(const planar2_antagonistic_exponential_real** arg, planar2_antagonistic_exponential_real** res, planar2_antagonistic_exponential_int* iw, planar2_antagonistic_exponential_real* w, int mem);
+int planar2_antagonistic_exponential_parameter_estimator_init_flat(const planar2_antagonistic_exponential_real x[12], const planar2_antagonistic_exponential_real params[3], planar2_antagonistic_exponential_real e[18], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_PARAMETER_ESTIMATOR_INIT_SZ_WORK]);
+int planar2_antagonistic_exponential_parameter_estimator_init_work(planar2_antagonistic_exponential_int* sz_arg, planar2_antagonistic_exponential_int* sz_res, planar2_antagonistic_exponential_int* sz_iw, planar2_antagonistic_exponential_int* sz_w);
+planar2_antagonistic_exponential_int planar2_antagonistic_exponential_parameter_estimator_init_n_in(void);
+planar2_antagonistic_exponential_int planar2_antagonistic_exponential_parameter_estimator_init_n_out(void);
+const char* planar2_antagonistic_exponential_parameter_estimator_init_name_in(planar2_antagonistic_exponential_int i);
+const char* planar2_antagonistic_exponential_parameter_estimator_init_name_out(planar2_antagonistic_exponential_int i);
+const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_parameter_estimator_init_sparsity_in(planar2_antagonistic_exponential_int i);
+const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_parameter_estimator_init_sparsity_out(planar2_antagonistic_exponential_int i);
+
+/* parameter_estimator_step: recursive least squares of kappa1, kappa2 on the rows dp, ds of dynamics: y = (v - v_prev)/dt - f_r(x_mid, u, p_hat) + J theta, J = d f_r/d theta, per row g = P J_i^T / (1 + J_i P J_i^T), theta += g (y_i - J_i theta), P -= g J_i P; theta within [0.5, 1.5] x nominal
+ * inputs: e[18], x[12], u[4], dt[1], params[3]
+ * outputs: e_next[18], params_hat[3]
+ * operations: 240
+ * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_PARAMETER_ESTIMATOR_STEP_SZ_WORK = 21 reals (168 bytes, flat); 19 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_PARAMETER_ESTIMATOR_STEP_STACK_BOUND = 1136 bytes for the flat call, excluding libm
+ * float: relative error 2.2e-04, 3.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ */
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PARAMETER_ESTIMATOR_STEP_SZ_ARG 5
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PARAMETER_ESTIMATOR_STEP_SZ_RES 2
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PARAMETER_ESTIMATOR_STEP_SZ_IW 0
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PARAMETER_ESTIMATOR_STEP_SZ_W 0
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PARAMETER_ESTIMATOR_STEP_SZ_WORK 21
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PARAMETER_ESTIMATOR_STEP_STACK_BOUND 1136
+int planar2_antagonistic_exponential_parameter_estimator_step(const planar2_antagonistic_exponential_real** arg, planar2_antagonistic_exponential_real** res, planar2_antagonistic_exponential_int* iw, planar2_antagonistic_exponential_real* w, int mem);
+int planar2_antagonistic_exponential_parameter_estimator_step_flat(const planar2_antagonistic_exponential_real e[18], const planar2_antagonistic_exponential_real x[12], const planar2_antagonistic_exponential_real u[4], const planar2_antagonistic_exponential_real dt[1], const planar2_antagonistic_exponential_real params[3], planar2_antagonistic_exponential_real e_next[18], planar2_antagonistic_exponential_real params_hat[3], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_PARAMETER_ESTIMATOR_STEP_SZ_WORK]);
+int planar2_antagonistic_exponential_parameter_estimator_step_work(planar2_antagonistic_exponential_int* sz_arg, planar2_antagonistic_exponential_int* sz_res, planar2_antagonistic_exponential_int* sz_iw, planar2_antagonistic_exponential_int* sz_w);
+planar2_antagonistic_exponential_int planar2_antagonistic_exponential_parameter_estimator_step_n_in(void);
+planar2_antagonistic_exponential_int planar2_antagonistic_exponential_parameter_estimator_step_n_out(void);
+const char* planar2_antagonistic_exponential_parameter_estimator_step_name_in(planar2_antagonistic_exponential_int i);
+const char* planar2_antagonistic_exponential_parameter_estimator_step_name_out(planar2_antagonistic_exponential_int i);
+const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_parameter_estimator_step_sparsity_in(planar2_antagonistic_exponential_int i);
+const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_parameter_estimator_step_sparsity_out(planar2_antagonistic_exponential_int i);
+
 /* stiffness: sigma = f(s) g'(q - p) per joint
- * inputs: x[12], params[1]
+ * inputs: x[12], params[3]
  * outputs: sigma[2]
- * operations: 21
+ * operations: 25
  * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_STIFFNESS_SZ_WORK = 2 reals (16 bytes, flat); 3 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_STIFFNESS_STACK_BOUND = 480 bytes for the flat call, excluding libm
- * float: relative error 1.6e-07, 6.8 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_STIFFNESS_STACK_BOUND = 512 bytes for the flat call, excluding libm
+ * float: relative error 6.4e-08, 7.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_STIFFNESS_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_STIFFNESS_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_STIFFNESS_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_STIFFNESS_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_STIFFNESS_SZ_WORK 2
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_STIFFNESS_STACK_BOUND 480
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_STIFFNESS_STACK_BOUND 512
 int planar2_antagonistic_exponential_stiffness(const planar2_antagonistic_exponential_real** arg, planar2_antagonistic_exponential_real** res, planar2_antagonistic_exponential_int* iw, planar2_antagonistic_exponential_real* w, int mem);
-int planar2_antagonistic_exponential_stiffness_flat(const planar2_antagonistic_exponential_real x[12], const planar2_antagonistic_exponential_real params[1], planar2_antagonistic_exponential_real sigma[2], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_STIFFNESS_SZ_WORK]);
+int planar2_antagonistic_exponential_stiffness_flat(const planar2_antagonistic_exponential_real x[12], const planar2_antagonistic_exponential_real params[3], planar2_antagonistic_exponential_real sigma[2], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_STIFFNESS_SZ_WORK]);
 int planar2_antagonistic_exponential_stiffness_work(planar2_antagonistic_exponential_int* sz_arg, planar2_antagonistic_exponential_int* sz_res, planar2_antagonistic_exponential_int* sz_iw, planar2_antagonistic_exponential_int* sz_w);
 planar2_antagonistic_exponential_int planar2_antagonistic_exponential_stiffness_n_in(void);
 planar2_antagonistic_exponential_int planar2_antagonistic_exponential_stiffness_n_out(void);
@@ -137,21 +185,21 @@ const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_sti
 const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_stiffness_sparsity_out(planar2_antagonistic_exponential_int i);
 
 /* psi: z = Psi(x) = [q; dq; ddq; q3; sigma; dsigma]
- * inputs: x[12], params[1]
+ * inputs: x[12], params[3]
  * outputs: z[12]
- * operations: 262
- * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_SZ_WORK = 12 reals (96 bytes, flat); 49 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_STACK_BOUND = 1032 bytes for the flat call, excluding libm
- * float: relative error 3.6e-07, 6.4 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * operations: 268
+ * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_SZ_WORK = 12 reals (96 bytes, flat); 50 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_STACK_BOUND = 1080 bytes for the flat call, excluding libm
+ * float: relative error 4.8e-07, 6.3 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_SZ_WORK 12
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_STACK_BOUND 1032
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_STACK_BOUND 1080
 int planar2_antagonistic_exponential_psi(const planar2_antagonistic_exponential_real** arg, planar2_antagonistic_exponential_real** res, planar2_antagonistic_exponential_int* iw, planar2_antagonistic_exponential_real* w, int mem);
-int planar2_antagonistic_exponential_psi_flat(const planar2_antagonistic_exponential_real x[12], const planar2_antagonistic_exponential_real params[1], planar2_antagonistic_exponential_real z[12], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_SZ_WORK]);
+int planar2_antagonistic_exponential_psi_flat(const planar2_antagonistic_exponential_real x[12], const planar2_antagonistic_exponential_real params[3], planar2_antagonistic_exponential_real z[12], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_SZ_WORK]);
 int planar2_antagonistic_exponential_psi_work(planar2_antagonistic_exponential_int* sz_arg, planar2_antagonistic_exponential_int* sz_res, planar2_antagonistic_exponential_int* sz_iw, planar2_antagonistic_exponential_int* sz_w);
 planar2_antagonistic_exponential_int planar2_antagonistic_exponential_psi_n_in(void);
 planar2_antagonistic_exponential_int planar2_antagonistic_exponential_psi_n_out(void);
@@ -161,21 +209,21 @@ const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_psi
 const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_psi_sparsity_out(planar2_antagonistic_exponential_int i);
 
 /* alpha: [q^(4); sigma''] = alpha(x) + Q(x) u
- * inputs: x[12], params[1]
+ * inputs: x[12], params[3]
  * outputs: alpha[4]
- * operations: 515
+ * operations: 525
  * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_SZ_WORK = 4 reals (32 bytes, flat); calls planar2_antagonistic_exponential_alpha_decoupling_body, the values between them in w
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_STACK_BOUND = 1872 bytes for the flat call, excluding libm
- * float: relative error 2.1e-07, 6.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_STACK_BOUND = 1952 bytes for the flat call, excluding libm
+ * float: relative error 1.9e-07, 6.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_SZ_WORK 4
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_STACK_BOUND 1872
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_STACK_BOUND 1952
 int planar2_antagonistic_exponential_alpha(const planar2_antagonistic_exponential_real** arg, planar2_antagonistic_exponential_real** res, planar2_antagonistic_exponential_int* iw, planar2_antagonistic_exponential_real* w, int mem);
-int planar2_antagonistic_exponential_alpha_flat(const planar2_antagonistic_exponential_real x[12], const planar2_antagonistic_exponential_real params[1], planar2_antagonistic_exponential_real alpha[4], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_SZ_WORK]);
+int planar2_antagonistic_exponential_alpha_flat(const planar2_antagonistic_exponential_real x[12], const planar2_antagonistic_exponential_real params[3], planar2_antagonistic_exponential_real alpha[4], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_SZ_WORK]);
 int planar2_antagonistic_exponential_alpha_work(planar2_antagonistic_exponential_int* sz_arg, planar2_antagonistic_exponential_int* sz_res, planar2_antagonistic_exponential_int* sz_iw, planar2_antagonistic_exponential_int* sz_w);
 planar2_antagonistic_exponential_int planar2_antagonistic_exponential_alpha_n_in(void);
 planar2_antagonistic_exponential_int planar2_antagonistic_exponential_alpha_n_out(void);
@@ -185,21 +233,21 @@ const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_alp
 const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_alpha_sparsity_out(planar2_antagonistic_exponential_int i);
 
 /* decoupling: Q(x) = [-M^-1 C_T; Q_sigma], C_T = dT^(r-2)/du, diagonal per joint
- * inputs: x[12], params[1]
+ * inputs: x[12], params[3]
  * outputs: Q[4x4]
- * operations: 99
+ * operations: 105
  * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_DECOUPLING_SZ_WORK = 16 reals (128 bytes, flat); calls planar2_antagonistic_exponential_alpha_decoupling_body, the values between them in w
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_DECOUPLING_STACK_BOUND = 1872 bytes for the flat call, excluding libm
- * float: relative error 1.1e-07, 7.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_DECOUPLING_STACK_BOUND = 1952 bytes for the flat call, excluding libm
+ * float: relative error 1.3e-07, 6.9 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DECOUPLING_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DECOUPLING_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DECOUPLING_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DECOUPLING_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DECOUPLING_SZ_WORK 16
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DECOUPLING_STACK_BOUND 1872
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DECOUPLING_STACK_BOUND 1952
 int planar2_antagonistic_exponential_decoupling(const planar2_antagonistic_exponential_real** arg, planar2_antagonistic_exponential_real** res, planar2_antagonistic_exponential_int* iw, planar2_antagonistic_exponential_real* w, int mem);
-int planar2_antagonistic_exponential_decoupling_flat(const planar2_antagonistic_exponential_real x[12], const planar2_antagonistic_exponential_real params[1], planar2_antagonistic_exponential_real Q[16], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_DECOUPLING_SZ_WORK]);
+int planar2_antagonistic_exponential_decoupling_flat(const planar2_antagonistic_exponential_real x[12], const planar2_antagonistic_exponential_real params[3], planar2_antagonistic_exponential_real Q[16], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_DECOUPLING_SZ_WORK]);
 int planar2_antagonistic_exponential_decoupling_work(planar2_antagonistic_exponential_int* sz_arg, planar2_antagonistic_exponential_int* sz_res, planar2_antagonistic_exponential_int* sz_iw, planar2_antagonistic_exponential_int* sz_w);
 planar2_antagonistic_exponential_int planar2_antagonistic_exponential_decoupling_n_in(void);
 planar2_antagonistic_exponential_int planar2_antagonistic_exponential_decoupling_n_out(void);
@@ -209,21 +257,21 @@ const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_dec
 const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_decoupling_sparsity_out(planar2_antagonistic_exponential_int i);
 
 /* alpha_decoupling: ([q^(4); sigma''] = alpha(x) + Q(x) u) and (Q(x) = [-M^-1 C_T; Q_sigma], C_T = dT^(r-2)/du, diagonal per joint), one evaluation
- * inputs: x[12], params[1]
+ * inputs: x[12], params[3]
  * outputs: alpha[4], Q[4x4]
- * operations: 581
- * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_DECOUPLING_SZ_WORK = 20 reals (160 bytes, flat); 96 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_DECOUPLING_STACK_BOUND = 1616 bytes for the flat call, excluding libm
- * float: relative error 2.9e-07, 6.5 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * operations: 593
+ * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_DECOUPLING_SZ_WORK = 20 reals (160 bytes, flat); 100 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_DECOUPLING_STACK_BOUND = 1696 bytes for the flat call, excluding libm
+ * float: relative error 6.0e-07, 6.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_DECOUPLING_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_DECOUPLING_SZ_RES 2
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_DECOUPLING_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_DECOUPLING_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_DECOUPLING_SZ_WORK 20
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_DECOUPLING_STACK_BOUND 1616
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_DECOUPLING_STACK_BOUND 1696
 int planar2_antagonistic_exponential_alpha_decoupling(const planar2_antagonistic_exponential_real** arg, planar2_antagonistic_exponential_real** res, planar2_antagonistic_exponential_int* iw, planar2_antagonistic_exponential_real* w, int mem);
-int planar2_antagonistic_exponential_alpha_decoupling_flat(const planar2_antagonistic_exponential_real x[12], const planar2_antagonistic_exponential_real params[1], planar2_antagonistic_exponential_real alpha[4], planar2_antagonistic_exponential_real Q[16], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_DECOUPLING_SZ_WORK]);
+int planar2_antagonistic_exponential_alpha_decoupling_flat(const planar2_antagonistic_exponential_real x[12], const planar2_antagonistic_exponential_real params[3], planar2_antagonistic_exponential_real alpha[4], planar2_antagonistic_exponential_real Q[16], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_DECOUPLING_SZ_WORK]);
 int planar2_antagonistic_exponential_alpha_decoupling_work(planar2_antagonistic_exponential_int* sz_arg, planar2_antagonistic_exponential_int* sz_res, planar2_antagonistic_exponential_int* sz_iw, planar2_antagonistic_exponential_int* sz_w);
 planar2_antagonistic_exponential_int planar2_antagonistic_exponential_alpha_decoupling_n_in(void);
 planar2_antagonistic_exponential_int planar2_antagonistic_exponential_alpha_decoupling_n_out(void);
@@ -233,21 +281,21 @@ const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_alp
 const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_alpha_decoupling_sparsity_out(planar2_antagonistic_exponential_int i);
 
 /* linearizing_control: u = Q^-1 (v - alpha): per joint [C_T; Q_sigma]_i u_i = [-(M w_q)_i; w_sigma_i]
- * inputs: x[12], v[4], params[1]
+ * inputs: x[12], v[4], params[3]
  * outputs: u[4]
- * operations: 584
- * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_SZ_WORK = 4 reals (32 bytes, flat); 83 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_STACK_BOUND = 1520 bytes for the flat call, excluding libm
- * float: relative error 6.2e-07, 6.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * operations: 596
+ * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_SZ_WORK = 4 reals (32 bytes, flat); 86 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_STACK_BOUND = 1592 bytes for the flat call, excluding libm
+ * float: relative error 1.5e-06, 5.8 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_SZ_ARG 3
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_SZ_WORK 4
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_STACK_BOUND 1520
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_STACK_BOUND 1592
 int planar2_antagonistic_exponential_linearizing_control(const planar2_antagonistic_exponential_real** arg, planar2_antagonistic_exponential_real** res, planar2_antagonistic_exponential_int* iw, planar2_antagonistic_exponential_real* w, int mem);
-int planar2_antagonistic_exponential_linearizing_control_flat(const planar2_antagonistic_exponential_real x[12], const planar2_antagonistic_exponential_real v[4], const planar2_antagonistic_exponential_real params[1], planar2_antagonistic_exponential_real u[4], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_SZ_WORK]);
+int planar2_antagonistic_exponential_linearizing_control_flat(const planar2_antagonistic_exponential_real x[12], const planar2_antagonistic_exponential_real v[4], const planar2_antagonistic_exponential_real params[3], planar2_antagonistic_exponential_real u[4], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_SZ_WORK]);
 int planar2_antagonistic_exponential_linearizing_control_work(planar2_antagonistic_exponential_int* sz_arg, planar2_antagonistic_exponential_int* sz_res, planar2_antagonistic_exponential_int* sz_iw, planar2_antagonistic_exponential_int* sz_w);
 planar2_antagonistic_exponential_int planar2_antagonistic_exponential_linearizing_control_n_in(void);
 planar2_antagonistic_exponential_int planar2_antagonistic_exponential_linearizing_control_n_out(void);
@@ -257,21 +305,21 @@ const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_lin
 const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_linearizing_control_sparsity_out(planar2_antagonistic_exponential_int i);
 
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
- * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], sigma_d[2], dsigma_d[2], ddsigma_d[2], tau_ext_hat[2], params[1]
+ * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], sigma_d[2], dsigma_d[2], ddsigma_d[2], tau_ext_hat[2], params[3]
  * outputs: u[4]
- * operations: 1368
+ * operations: 1390
  * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_SZ_WORK = 32 reals (256 bytes, flat); calls planar2_antagonistic_exponential_controller_step0_body, planar2_antagonistic_exponential_controller_continuous_body, the values between them in w
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_STACK_BOUND = 2424 bytes for the flat call, excluding libm
- * float: relative error 9.4e-07, 6.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_STACK_BOUND = 2496 bytes for the flat call, excluding libm
+ * float: relative error 5.7e-07, 6.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_SZ_ARG 11
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_SZ_W 28
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_SZ_WORK 32
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_STACK_BOUND 2424
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_STACK_BOUND 2496
 int planar2_antagonistic_exponential_controller(const planar2_antagonistic_exponential_real** arg, planar2_antagonistic_exponential_real** res, planar2_antagonistic_exponential_int* iw, planar2_antagonistic_exponential_real* w, int mem);
-int planar2_antagonistic_exponential_controller_flat(const planar2_antagonistic_exponential_real x[12], const planar2_antagonistic_exponential_real q_d[2], const planar2_antagonistic_exponential_real dq_d[2], const planar2_antagonistic_exponential_real ddq_d[2], const planar2_antagonistic_exponential_real q3_d[2], const planar2_antagonistic_exponential_real q4_d[2], const planar2_antagonistic_exponential_real sigma_d[2], const planar2_antagonistic_exponential_real dsigma_d[2], const planar2_antagonistic_exponential_real ddsigma_d[2], const planar2_antagonistic_exponential_real tau_ext_hat[2], const planar2_antagonistic_exponential_real params[1], planar2_antagonistic_exponential_real u[4], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_SZ_WORK]);
+int planar2_antagonistic_exponential_controller_flat(const planar2_antagonistic_exponential_real x[12], const planar2_antagonistic_exponential_real q_d[2], const planar2_antagonistic_exponential_real dq_d[2], const planar2_antagonistic_exponential_real ddq_d[2], const planar2_antagonistic_exponential_real q3_d[2], const planar2_antagonistic_exponential_real q4_d[2], const planar2_antagonistic_exponential_real sigma_d[2], const planar2_antagonistic_exponential_real dsigma_d[2], const planar2_antagonistic_exponential_real ddsigma_d[2], const planar2_antagonistic_exponential_real tau_ext_hat[2], const planar2_antagonistic_exponential_real params[3], planar2_antagonistic_exponential_real u[4], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_SZ_WORK]);
 int planar2_antagonistic_exponential_controller_work(planar2_antagonistic_exponential_int* sz_arg, planar2_antagonistic_exponential_int* sz_res, planar2_antagonistic_exponential_int* sz_iw, planar2_antagonistic_exponential_int* sz_w);
 planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_n_in(void);
 planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_n_out(void);
@@ -288,24 +336,24 @@ const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_con
  * with control.rate set for another rate. */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROL_RATE_HZ 1000.0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROL_PERIOD 0.001
-int planar2_antagonistic_exponential_controller_checked(planar2_antagonistic_exponential_real dt, const planar2_antagonistic_exponential_real x[12], const planar2_antagonistic_exponential_real q_d[2], const planar2_antagonistic_exponential_real dq_d[2], const planar2_antagonistic_exponential_real ddq_d[2], const planar2_antagonistic_exponential_real q3_d[2], const planar2_antagonistic_exponential_real q4_d[2], const planar2_antagonistic_exponential_real sigma_d[2], const planar2_antagonistic_exponential_real dsigma_d[2], const planar2_antagonistic_exponential_real ddsigma_d[2], const planar2_antagonistic_exponential_real tau_ext_hat[2], const planar2_antagonistic_exponential_real params[1], planar2_antagonistic_exponential_real u[4], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_SZ_WORK]);
+int planar2_antagonistic_exponential_controller_checked(planar2_antagonistic_exponential_real dt, const planar2_antagonistic_exponential_real x[12], const planar2_antagonistic_exponential_real q_d[2], const planar2_antagonistic_exponential_real dq_d[2], const planar2_antagonistic_exponential_real ddq_d[2], const planar2_antagonistic_exponential_real q3_d[2], const planar2_antagonistic_exponential_real q4_d[2], const planar2_antagonistic_exponential_real sigma_d[2], const planar2_antagonistic_exponential_real dsigma_d[2], const planar2_antagonistic_exponential_real ddsigma_d[2], const planar2_antagonistic_exponential_real tau_ext_hat[2], const planar2_antagonistic_exponential_real params[3], planar2_antagonistic_exponential_real u[4], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_SZ_WORK]);
 
 /* controller_continuous: u = Q^-1 (v - alpha), v = [q_d^(r); ddsigma_d] + P (z_d - Psi(x))
- * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], sigma_d[2], dsigma_d[2], ddsigma_d[2], tau_ext_hat[2], params[1]
+ * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], sigma_d[2], dsigma_d[2], ddsigma_d[2], tau_ext_hat[2], params[3]
  * outputs: u[4]
- * operations: 650
- * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_SZ_WORK = 4 reals (32 bytes, flat); 83 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_STACK_BOUND = 1872 bytes for the flat call, excluding libm
- * float: relative error 4.1e-07, 6.4 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * operations: 662
+ * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_SZ_WORK = 4 reals (32 bytes, flat); 86 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_STACK_BOUND = 1944 bytes for the flat call, excluding libm
+ * float: relative error 2.0e-07, 6.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_SZ_ARG 11
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_SZ_WORK 4
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_STACK_BOUND 1872
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_STACK_BOUND 1944
 int planar2_antagonistic_exponential_controller_continuous(const planar2_antagonistic_exponential_real** arg, planar2_antagonistic_exponential_real** res, planar2_antagonistic_exponential_int* iw, planar2_antagonistic_exponential_real* w, int mem);
-int planar2_antagonistic_exponential_controller_continuous_flat(const planar2_antagonistic_exponential_real x[12], const planar2_antagonistic_exponential_real q_d[2], const planar2_antagonistic_exponential_real dq_d[2], const planar2_antagonistic_exponential_real ddq_d[2], const planar2_antagonistic_exponential_real q3_d[2], const planar2_antagonistic_exponential_real q4_d[2], const planar2_antagonistic_exponential_real sigma_d[2], const planar2_antagonistic_exponential_real dsigma_d[2], const planar2_antagonistic_exponential_real ddsigma_d[2], const planar2_antagonistic_exponential_real tau_ext_hat[2], const planar2_antagonistic_exponential_real params[1], planar2_antagonistic_exponential_real u[4], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_SZ_WORK]);
+int planar2_antagonistic_exponential_controller_continuous_flat(const planar2_antagonistic_exponential_real x[12], const planar2_antagonistic_exponential_real q_d[2], const planar2_antagonistic_exponential_real dq_d[2], const planar2_antagonistic_exponential_real ddq_d[2], const planar2_antagonistic_exponential_real q3_d[2], const planar2_antagonistic_exponential_real q4_d[2], const planar2_antagonistic_exponential_real sigma_d[2], const planar2_antagonistic_exponential_real dsigma_d[2], const planar2_antagonistic_exponential_real ddsigma_d[2], const planar2_antagonistic_exponential_real tau_ext_hat[2], const planar2_antagonistic_exponential_real params[3], planar2_antagonistic_exponential_real u[4], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int planar2_antagonistic_exponential_controller_continuous_work(planar2_antagonistic_exponential_int* sz_arg, planar2_antagonistic_exponential_int* sz_res, planar2_antagonistic_exponential_int* sz_iw, planar2_antagonistic_exponential_int* sz_w);
 planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_continuous_n_in(void);
 planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_continuous_n_out(void);
@@ -315,21 +363,21 @@ const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_con
 const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_controller_continuous_sparsity_out(planar2_antagonistic_exponential_int i);
 
 /* psi_inv: x = Psi^-1(z): (q - p, s) from F(s) g(q - p) = -(M ddq + N), f(s) g'(q - p) = sigma
- * inputs: z[12], params[1]
+ * inputs: z[12], params[3]
  * outputs: x[12]
- * operations: 231
+ * operations: 235
  * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_INV_SZ_WORK = 12 reals (96 bytes, flat); 31 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_INV_STACK_BOUND = 816 bytes for the flat call, excluding libm
- * float: relative error 1.3e-06, 5.9 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_INV_STACK_BOUND = 848 bytes for the flat call, excluding libm
+ * float: relative error 6.4e-07, 6.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_INV_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_INV_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_INV_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_INV_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_INV_SZ_WORK 12
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_INV_STACK_BOUND 816
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_INV_STACK_BOUND 848
 int planar2_antagonistic_exponential_psi_inv(const planar2_antagonistic_exponential_real** arg, planar2_antagonistic_exponential_real** res, planar2_antagonistic_exponential_int* iw, planar2_antagonistic_exponential_real* w, int mem);
-int planar2_antagonistic_exponential_psi_inv_flat(const planar2_antagonistic_exponential_real z[12], const planar2_antagonistic_exponential_real params[1], planar2_antagonistic_exponential_real x[12], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_INV_SZ_WORK]);
+int planar2_antagonistic_exponential_psi_inv_flat(const planar2_antagonistic_exponential_real z[12], const planar2_antagonistic_exponential_real params[3], planar2_antagonistic_exponential_real x[12], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_INV_SZ_WORK]);
 int planar2_antagonistic_exponential_psi_inv_work(planar2_antagonistic_exponential_int* sz_arg, planar2_antagonistic_exponential_int* sz_res, planar2_antagonistic_exponential_int* sz_iw, planar2_antagonistic_exponential_int* sz_w);
 planar2_antagonistic_exponential_int planar2_antagonistic_exponential_psi_inv_n_in(void);
 planar2_antagonistic_exponential_int planar2_antagonistic_exponential_psi_inv_n_out(void);
@@ -339,11 +387,11 @@ const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_psi
 const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_psi_inv_sparsity_out(planar2_antagonistic_exponential_int i);
 
 /* feedforward: (p_d, s_d) from F(s) g(q_d - p_d) = -(M ddq_d + N), f(s_d) g'(q_d - p_d) = sigma_d; tau_d = 2B ddp_d + F g(p_d - q_d), tau_k_d = B dds_d + h
- * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], sigma_d[2], dsigma_d[2], ddsigma_d[2], tau_ext_hat[2], params[1]
+ * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], sigma_d[2], dsigma_d[2], ddsigma_d[2], tau_ext_hat[2], params[3]
  * outputs: p_d[2], dp_d[2], s_d[2], ds_d[2], tau_d[2], tau_k_d[2]
- * operations: 498
- * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_SZ_WORK = 12 reals (96 bytes, flat); 74 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_STACK_BOUND = 1640 bytes for the flat call, excluding libm
+ * operations: 506
+ * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_SZ_WORK = 12 reals (96 bytes, flat); 76 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_STACK_BOUND = 1696 bytes for the flat call, excluding libm
  * float: relative error 2.7e-07, 6.6 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_SZ_ARG 10
@@ -351,9 +399,9 @@ const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_psi
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_SZ_WORK 12
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_STACK_BOUND 1640
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_STACK_BOUND 1696
 int planar2_antagonistic_exponential_feedforward(const planar2_antagonistic_exponential_real** arg, planar2_antagonistic_exponential_real** res, planar2_antagonistic_exponential_int* iw, planar2_antagonistic_exponential_real* w, int mem);
-int planar2_antagonistic_exponential_feedforward_flat(const planar2_antagonistic_exponential_real q_d[2], const planar2_antagonistic_exponential_real dq_d[2], const planar2_antagonistic_exponential_real ddq_d[2], const planar2_antagonistic_exponential_real q3_d[2], const planar2_antagonistic_exponential_real q4_d[2], const planar2_antagonistic_exponential_real sigma_d[2], const planar2_antagonistic_exponential_real dsigma_d[2], const planar2_antagonistic_exponential_real ddsigma_d[2], const planar2_antagonistic_exponential_real tau_ext_hat[2], const planar2_antagonistic_exponential_real params[1], planar2_antagonistic_exponential_real p_d[2], planar2_antagonistic_exponential_real dp_d[2], planar2_antagonistic_exponential_real s_d[2], planar2_antagonistic_exponential_real ds_d[2], planar2_antagonistic_exponential_real tau_d[2], planar2_antagonistic_exponential_real tau_k_d[2], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_SZ_WORK]);
+int planar2_antagonistic_exponential_feedforward_flat(const planar2_antagonistic_exponential_real q_d[2], const planar2_antagonistic_exponential_real dq_d[2], const planar2_antagonistic_exponential_real ddq_d[2], const planar2_antagonistic_exponential_real q3_d[2], const planar2_antagonistic_exponential_real q4_d[2], const planar2_antagonistic_exponential_real sigma_d[2], const planar2_antagonistic_exponential_real dsigma_d[2], const planar2_antagonistic_exponential_real ddsigma_d[2], const planar2_antagonistic_exponential_real tau_ext_hat[2], const planar2_antagonistic_exponential_real params[3], planar2_antagonistic_exponential_real p_d[2], planar2_antagonistic_exponential_real dp_d[2], planar2_antagonistic_exponential_real s_d[2], planar2_antagonistic_exponential_real ds_d[2], planar2_antagonistic_exponential_real tau_d[2], planar2_antagonistic_exponential_real tau_k_d[2], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_SZ_WORK]);
 int planar2_antagonistic_exponential_feedforward_work(planar2_antagonistic_exponential_int* sz_arg, planar2_antagonistic_exponential_int* sz_res, planar2_antagonistic_exponential_int* sz_iw, planar2_antagonistic_exponential_int* sz_w);
 planar2_antagonistic_exponential_int planar2_antagonistic_exponential_feedforward_n_in(void);
 planar2_antagonistic_exponential_int planar2_antagonistic_exponential_feedforward_n_out(void);
@@ -363,21 +411,21 @@ const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_fee
 const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_feedforward_sparsity_out(planar2_antagonistic_exponential_int i);
 
 /* regressor: M(q) ddq + N(q, dq) = Y(q, dq, ddq) p + tau0(q, dq, ddq): the link equation, = the torque the joints carry (rigid tau, elastic K (theta - q), ...)
- * inputs: q[2], dq[2], ddq[2], params[1]
- * outputs: Y[2], tau0[2]
- * operations: 70
- * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 12 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_REGRESSOR_STACK_BOUND = 544 bytes for the flat call, excluding libm
- * float: relative error 3.9e-07, 6.4 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * inputs: q[2], dq[2], ddq[2], params[3]
+ * outputs: Y[2x3], tau0[2]
+ * operations: 75
+ * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_REGRESSOR_SZ_WORK = 8 reals (64 bytes, flat); 12 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_REGRESSOR_STACK_BOUND = 576 bytes for the flat call, excluding libm
+ * float: relative error 1.4e-07, 6.9 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_REGRESSOR_SZ_ARG 4
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_REGRESSOR_SZ_RES 2
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_REGRESSOR_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_REGRESSOR_SZ_W 0
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_REGRESSOR_SZ_WORK 4
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_REGRESSOR_STACK_BOUND 544
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_REGRESSOR_SZ_WORK 8
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_REGRESSOR_STACK_BOUND 576
 int planar2_antagonistic_exponential_regressor(const planar2_antagonistic_exponential_real** arg, planar2_antagonistic_exponential_real** res, planar2_antagonistic_exponential_int* iw, planar2_antagonistic_exponential_real* w, int mem);
-int planar2_antagonistic_exponential_regressor_flat(const planar2_antagonistic_exponential_real q[2], const planar2_antagonistic_exponential_real dq[2], const planar2_antagonistic_exponential_real ddq[2], const planar2_antagonistic_exponential_real params[1], planar2_antagonistic_exponential_real Y[2], planar2_antagonistic_exponential_real tau0[2], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_REGRESSOR_SZ_WORK]);
+int planar2_antagonistic_exponential_regressor_flat(const planar2_antagonistic_exponential_real q[2], const planar2_antagonistic_exponential_real dq[2], const planar2_antagonistic_exponential_real ddq[2], const planar2_antagonistic_exponential_real params[3], planar2_antagonistic_exponential_real Y[6], planar2_antagonistic_exponential_real tau0[2], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_REGRESSOR_SZ_WORK]);
 int planar2_antagonistic_exponential_regressor_work(planar2_antagonistic_exponential_int* sz_arg, planar2_antagonistic_exponential_int* sz_res, planar2_antagonistic_exponential_int* sz_iw, planar2_antagonistic_exponential_int* sz_w);
 planar2_antagonistic_exponential_int planar2_antagonistic_exponential_regressor_n_in(void);
 planar2_antagonistic_exponential_int planar2_antagonistic_exponential_regressor_n_out(void);
@@ -387,21 +435,21 @@ const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_reg
 const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_regressor_sparsity_out(planar2_antagonistic_exponential_int i);
 
 /* forward_kinematics: pose of the frames of link2 in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint
- * inputs: q[2], params[1]
+ * inputs: q[2], params[3]
  * outputs: position[3], rotation[3x3]
  * operations: 31
  * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 8 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_FORWARD_KINEMATICS_STACK_BOUND = 400 bytes for the flat call, excluding libm
- * float: relative error 6.1e-08, 7.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_FORWARD_KINEMATICS_STACK_BOUND = 432 bytes for the flat call, excluding libm
+ * float: relative error 6.4e-08, 7.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_FORWARD_KINEMATICS_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_FORWARD_KINEMATICS_SZ_RES 2
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_FORWARD_KINEMATICS_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_FORWARD_KINEMATICS_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_FORWARD_KINEMATICS_SZ_WORK 12
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_FORWARD_KINEMATICS_STACK_BOUND 400
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_FORWARD_KINEMATICS_STACK_BOUND 432
 int planar2_antagonistic_exponential_forward_kinematics(const planar2_antagonistic_exponential_real** arg, planar2_antagonistic_exponential_real** res, planar2_antagonistic_exponential_int* iw, planar2_antagonistic_exponential_real* w, int mem);
-int planar2_antagonistic_exponential_forward_kinematics_flat(const planar2_antagonistic_exponential_real q[2], const planar2_antagonistic_exponential_real params[1], planar2_antagonistic_exponential_real position[3], planar2_antagonistic_exponential_real rotation[9], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_FORWARD_KINEMATICS_SZ_WORK]);
+int planar2_antagonistic_exponential_forward_kinematics_flat(const planar2_antagonistic_exponential_real q[2], const planar2_antagonistic_exponential_real params[3], planar2_antagonistic_exponential_real position[3], planar2_antagonistic_exponential_real rotation[9], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_FORWARD_KINEMATICS_SZ_WORK]);
 int planar2_antagonistic_exponential_forward_kinematics_work(planar2_antagonistic_exponential_int* sz_arg, planar2_antagonistic_exponential_int* sz_res, planar2_antagonistic_exponential_int* sz_iw, planar2_antagonistic_exponential_int* sz_w);
 planar2_antagonistic_exponential_int planar2_antagonistic_exponential_forward_kinematics_n_in(void);
 planar2_antagonistic_exponential_int planar2_antagonistic_exponential_forward_kinematics_n_out(void);
@@ -411,11 +459,11 @@ const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_for
 const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_forward_kinematics_sparsity_out(planar2_antagonistic_exponential_int i);
 
 /* jacobian: [v; omega] = J(q) dq of the frames of link2 (6 rows per frame), base axes at the frame origin
- * inputs: q[2], params[1]
+ * inputs: q[2], params[3]
  * outputs: J[6x2]
  * operations: 21
  * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_JACOBIAN_SZ_WORK = 12 reals (96 bytes, flat); 2 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_JACOBIAN_STACK_BOUND = 312 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_JACOBIAN_STACK_BOUND = 344 bytes for the flat call, excluding libm
  * float: relative error 6.0e-08, 7.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_JACOBIAN_SZ_ARG 2
@@ -423,9 +471,9 @@ const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_for
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_JACOBIAN_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_JACOBIAN_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_JACOBIAN_SZ_WORK 12
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_JACOBIAN_STACK_BOUND 312
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_JACOBIAN_STACK_BOUND 344
 int planar2_antagonistic_exponential_jacobian(const planar2_antagonistic_exponential_real** arg, planar2_antagonistic_exponential_real** res, planar2_antagonistic_exponential_int* iw, planar2_antagonistic_exponential_real* w, int mem);
-int planar2_antagonistic_exponential_jacobian_flat(const planar2_antagonistic_exponential_real q[2], const planar2_antagonistic_exponential_real params[1], planar2_antagonistic_exponential_real J[12], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_JACOBIAN_SZ_WORK]);
+int planar2_antagonistic_exponential_jacobian_flat(const planar2_antagonistic_exponential_real q[2], const planar2_antagonistic_exponential_real params[3], planar2_antagonistic_exponential_real J[12], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_JACOBIAN_SZ_WORK]);
 int planar2_antagonistic_exponential_jacobian_work(planar2_antagonistic_exponential_int* sz_arg, planar2_antagonistic_exponential_int* sz_res, planar2_antagonistic_exponential_int* sz_iw, planar2_antagonistic_exponential_int* sz_w);
 planar2_antagonistic_exponential_int planar2_antagonistic_exponential_jacobian_n_in(void);
 planar2_antagonistic_exponential_int planar2_antagonistic_exponential_jacobian_n_out(void);
@@ -435,21 +483,21 @@ const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_jac
 const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_jacobian_sparsity_out(planar2_antagonistic_exponential_int i);
 
 /* observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x)
- * inputs: x[12], params[1]
+ * inputs: x[12], params[3]
  * outputs: p_hat[8]
- * operations: 285
- * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_SZ_WORK = 8 reals (64 bytes, flat); 42 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_STACK_BOUND = 952 bytes for the flat call, excluding libm
- * float: relative error 2.7e-07, 6.6 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * operations: 291
+ * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_SZ_WORK = 8 reals (64 bytes, flat); 44 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_STACK_BOUND = 1008 bytes for the flat call, excluding libm
+ * float: relative error 1.5e-07, 6.8 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_SZ_WORK 8
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_STACK_BOUND 952
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_STACK_BOUND 1008
 int planar2_antagonistic_exponential_observer_init(const planar2_antagonistic_exponential_real** arg, planar2_antagonistic_exponential_real** res, planar2_antagonistic_exponential_int* iw, planar2_antagonistic_exponential_real* w, int mem);
-int planar2_antagonistic_exponential_observer_init_flat(const planar2_antagonistic_exponential_real x[12], const planar2_antagonistic_exponential_real params[1], planar2_antagonistic_exponential_real p_hat[8], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_SZ_WORK]);
+int planar2_antagonistic_exponential_observer_init_flat(const planar2_antagonistic_exponential_real x[12], const planar2_antagonistic_exponential_real params[3], planar2_antagonistic_exponential_real p_hat[8], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_SZ_WORK]);
 int planar2_antagonistic_exponential_observer_init_work(planar2_antagonistic_exponential_int* sz_arg, planar2_antagonistic_exponential_int* sz_res, planar2_antagonistic_exponential_int* sz_iw, planar2_antagonistic_exponential_int* sz_w);
 planar2_antagonistic_exponential_int planar2_antagonistic_exponential_observer_init_n_in(void);
 planar2_antagonistic_exponential_int planar2_antagonistic_exponential_observer_init_n_out(void);
@@ -459,21 +507,21 @@ const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_obs
 const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_observer_init_sparsity_out(planar2_antagonistic_exponential_int i);
 
 /* observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L)
- * inputs: x[12], p_hat[8], L[2], dt[1], params[1]
+ * inputs: x[12], p_hat[8], L[2], dt[1], params[3]
  * outputs: p_hat_next[8], tau_ext_hat[2]
- * operations: 361
+ * operations: 367
  * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_SZ_WORK = 18 reals (144 bytes, flat); calls planar2_antagonistic_exponential_observer_init_body, planar2_antagonistic_exponential_observer_step_step1_body, the values between them in w
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_STACK_BOUND = 1272 bytes for the flat call, excluding libm
- * float: relative error 4.2e-07, 6.4 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_STACK_BOUND = 1328 bytes for the flat call, excluding libm
+ * float: relative error 1.7e-07, 6.8 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_SZ_ARG 5
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_SZ_RES 2
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_SZ_W 8
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_SZ_WORK 18
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_STACK_BOUND 1272
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_STACK_BOUND 1328
 int planar2_antagonistic_exponential_observer_step(const planar2_antagonistic_exponential_real** arg, planar2_antagonistic_exponential_real** res, planar2_antagonistic_exponential_int* iw, planar2_antagonistic_exponential_real* w, int mem);
-int planar2_antagonistic_exponential_observer_step_flat(const planar2_antagonistic_exponential_real x[12], const planar2_antagonistic_exponential_real p_hat[8], const planar2_antagonistic_exponential_real L[2], const planar2_antagonistic_exponential_real dt[1], const planar2_antagonistic_exponential_real params[1], planar2_antagonistic_exponential_real p_hat_next[8], planar2_antagonistic_exponential_real tau_ext_hat[2], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_SZ_WORK]);
+int planar2_antagonistic_exponential_observer_step_flat(const planar2_antagonistic_exponential_real x[12], const planar2_antagonistic_exponential_real p_hat[8], const planar2_antagonistic_exponential_real L[2], const planar2_antagonistic_exponential_real dt[1], const planar2_antagonistic_exponential_real params[3], planar2_antagonistic_exponential_real p_hat_next[8], planar2_antagonistic_exponential_real tau_ext_hat[2], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_SZ_WORK]);
 int planar2_antagonistic_exponential_observer_step_work(planar2_antagonistic_exponential_int* sz_arg, planar2_antagonistic_exponential_int* sz_res, planar2_antagonistic_exponential_int* sz_iw, planar2_antagonistic_exponential_int* sz_w);
 planar2_antagonistic_exponential_int planar2_antagonistic_exponential_observer_step_n_in(void);
 planar2_antagonistic_exponential_int planar2_antagonistic_exponential_observer_step_n_out(void);
@@ -483,21 +531,21 @@ const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_obs
 const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_observer_step_sparsity_out(planar2_antagonistic_exponential_int i);
 
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
- * inputs: x[12], u[4], tau_ext[2], params[1]
+ * inputs: x[12], u[4], tau_ext[2], params[3]
  * outputs: dx[12]
- * operations: 184
- * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_SZ_WORK = 12 reals (96 bytes, flat); 21 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_STACK_BOUND = 824 bytes for the flat call, excluding libm
- * float: relative error 2.0e-07, 6.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * operations: 190
+ * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_SZ_WORK = 12 reals (96 bytes, flat); 22 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_STACK_BOUND = 872 bytes for the flat call, excluding libm
+ * float: relative error 2.9e-07, 6.5 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_SZ_ARG 4
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_SZ_WORK 12
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_STACK_BOUND 824
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_STACK_BOUND 872
 int planar2_antagonistic_exponential_dynamics_load(const planar2_antagonistic_exponential_real** arg, planar2_antagonistic_exponential_real** res, planar2_antagonistic_exponential_int* iw, planar2_antagonistic_exponential_real* w, int mem);
-int planar2_antagonistic_exponential_dynamics_load_flat(const planar2_antagonistic_exponential_real x[12], const planar2_antagonistic_exponential_real u[4], const planar2_antagonistic_exponential_real tau_ext[2], const planar2_antagonistic_exponential_real params[1], planar2_antagonistic_exponential_real dx[12], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_SZ_WORK]);
+int planar2_antagonistic_exponential_dynamics_load_flat(const planar2_antagonistic_exponential_real x[12], const planar2_antagonistic_exponential_real u[4], const planar2_antagonistic_exponential_real tau_ext[2], const planar2_antagonistic_exponential_real params[3], planar2_antagonistic_exponential_real dx[12], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_SZ_WORK]);
 int planar2_antagonistic_exponential_dynamics_load_work(planar2_antagonistic_exponential_int* sz_arg, planar2_antagonistic_exponential_int* sz_res, planar2_antagonistic_exponential_int* sz_iw, planar2_antagonistic_exponential_int* sz_w);
 planar2_antagonistic_exponential_int planar2_antagonistic_exponential_dynamics_load_n_in(void);
 planar2_antagonistic_exponential_int planar2_antagonistic_exponential_dynamics_load_n_out(void);
@@ -507,21 +555,21 @@ const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_dyn
 const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_dynamics_load_sparsity_out(planar2_antagonistic_exponential_int i);
 
 /* controller_feedforward_pd: u = sat(u_d + K_P (x_d - x) + K_D (dx_d - dx)) per motor channel (theta; k, s), x_d, dx_d, u_d = feedforward(jets)
- * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], sigma_d[2], dsigma_d[2], ddsigma_d[2], tau_ext_hat[2], params[1]
+ * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], sigma_d[2], dsigma_d[2], ddsigma_d[2], tau_ext_hat[2], params[3]
  * outputs: u[4]
- * operations: 529
+ * operations: 537
  * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_FEEDFORWARD_PD_SZ_WORK = 16 reals (128 bytes, flat); calls planar2_antagonistic_exponential_feedforward_body, planar2_antagonistic_exponential_controller_feedforward_pd_step1_body, the values between them in w
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_FEEDFORWARD_PD_STACK_BOUND = 2040 bytes for the flat call, excluding libm
- * float: relative error 7.7e-08, 7.1 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_FEEDFORWARD_PD_STACK_BOUND = 2096 bytes for the flat call, excluding libm
+ * float: relative error 7.3e-08, 7.1 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_FEEDFORWARD_PD_SZ_ARG 11
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_FEEDFORWARD_PD_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_FEEDFORWARD_PD_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_FEEDFORWARD_PD_SZ_W 12
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_FEEDFORWARD_PD_SZ_WORK 16
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_FEEDFORWARD_PD_STACK_BOUND 2040
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_FEEDFORWARD_PD_STACK_BOUND 2096
 int planar2_antagonistic_exponential_controller_feedforward_pd(const planar2_antagonistic_exponential_real** arg, planar2_antagonistic_exponential_real** res, planar2_antagonistic_exponential_int* iw, planar2_antagonistic_exponential_real* w, int mem);
-int planar2_antagonistic_exponential_controller_feedforward_pd_flat(const planar2_antagonistic_exponential_real x[12], const planar2_antagonistic_exponential_real q_d[2], const planar2_antagonistic_exponential_real dq_d[2], const planar2_antagonistic_exponential_real ddq_d[2], const planar2_antagonistic_exponential_real q3_d[2], const planar2_antagonistic_exponential_real q4_d[2], const planar2_antagonistic_exponential_real sigma_d[2], const planar2_antagonistic_exponential_real dsigma_d[2], const planar2_antagonistic_exponential_real ddsigma_d[2], const planar2_antagonistic_exponential_real tau_ext_hat[2], const planar2_antagonistic_exponential_real params[1], planar2_antagonistic_exponential_real u[4], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_FEEDFORWARD_PD_SZ_WORK]);
+int planar2_antagonistic_exponential_controller_feedforward_pd_flat(const planar2_antagonistic_exponential_real x[12], const planar2_antagonistic_exponential_real q_d[2], const planar2_antagonistic_exponential_real dq_d[2], const planar2_antagonistic_exponential_real ddq_d[2], const planar2_antagonistic_exponential_real q3_d[2], const planar2_antagonistic_exponential_real q4_d[2], const planar2_antagonistic_exponential_real sigma_d[2], const planar2_antagonistic_exponential_real dsigma_d[2], const planar2_antagonistic_exponential_real ddsigma_d[2], const planar2_antagonistic_exponential_real tau_ext_hat[2], const planar2_antagonistic_exponential_real params[3], planar2_antagonistic_exponential_real u[4], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_FEEDFORWARD_PD_SZ_WORK]);
 int planar2_antagonistic_exponential_controller_feedforward_pd_work(planar2_antagonistic_exponential_int* sz_arg, planar2_antagonistic_exponential_int* sz_res, planar2_antagonistic_exponential_int* sz_iw, planar2_antagonistic_exponential_int* sz_w);
 planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_feedforward_pd_n_in(void);
 planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_feedforward_pd_n_out(void);
@@ -531,12 +579,12 @@ const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_con
 const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_controller_feedforward_pd_sparsity_out(planar2_antagonistic_exponential_int i);
 
 /* controller_motor_pd: u = sat(u_bar + K_P (x_bar - x) - K_D dx) per motor channel, x_bar, u_bar the feedforward at rest at the set point (theta_bar = q_d + K^-1 g(q_d), tau_bar = g(q_d))
- * inputs: x[12], q_d[2], sigma_d[2], tau_ext_hat[2], params[1]
+ * inputs: x[12], q_d[2], sigma_d[2], tau_ext_hat[2], params[3]
  * outputs: u[4]
- * operations: 124
+ * operations: 132
  * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_MOTOR_PD_SZ_WORK = 28 reals (224 bytes, flat); calls planar2_antagonistic_exponential_controller_motor_pd_step0_body, planar2_antagonistic_exponential_controller_motor_pd_step1_body, planar2_antagonistic_exponential_controller_motor_pd_step2_body, the values between them in w
  * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_MOTOR_PD_STACK_BOUND = 1064 bytes for the flat call, excluding libm
- * float: relative error 7.8e-08, 7.1 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 1.4e-07, 6.9 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_MOTOR_PD_SZ_ARG 5
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_MOTOR_PD_SZ_RES 1
@@ -545,7 +593,7 @@ const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_con
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_MOTOR_PD_SZ_WORK 28
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_MOTOR_PD_STACK_BOUND 1064
 int planar2_antagonistic_exponential_controller_motor_pd(const planar2_antagonistic_exponential_real** arg, planar2_antagonistic_exponential_real** res, planar2_antagonistic_exponential_int* iw, planar2_antagonistic_exponential_real* w, int mem);
-int planar2_antagonistic_exponential_controller_motor_pd_flat(const planar2_antagonistic_exponential_real x[12], const planar2_antagonistic_exponential_real q_d[2], const planar2_antagonistic_exponential_real sigma_d[2], const planar2_antagonistic_exponential_real tau_ext_hat[2], const planar2_antagonistic_exponential_real params[1], planar2_antagonistic_exponential_real u[4], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_MOTOR_PD_SZ_WORK]);
+int planar2_antagonistic_exponential_controller_motor_pd_flat(const planar2_antagonistic_exponential_real x[12], const planar2_antagonistic_exponential_real q_d[2], const planar2_antagonistic_exponential_real sigma_d[2], const planar2_antagonistic_exponential_real tau_ext_hat[2], const planar2_antagonistic_exponential_real params[3], planar2_antagonistic_exponential_real u[4], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_MOTOR_PD_SZ_WORK]);
 int planar2_antagonistic_exponential_controller_motor_pd_work(planar2_antagonistic_exponential_int* sz_arg, planar2_antagonistic_exponential_int* sz_res, planar2_antagonistic_exponential_int* sz_iw, planar2_antagonistic_exponential_int* sz_w);
 planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_motor_pd_n_in(void);
 planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_motor_pd_n_out(void);
@@ -555,21 +603,21 @@ const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_con
 const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_controller_motor_pd_sparsity_out(planar2_antagonistic_exponential_int i);
 
 /* controller_lqr: u = sat(u_d + K (x_d - x)), x_d, u_d = feedforward(jets), K = dlqr of the ZOH linearization at rest at the design configuration, Q = diag(1/x_scale^2), R = diag(1/u_scale^2)
- * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], sigma_d[2], dsigma_d[2], ddsigma_d[2], tau_ext_hat[2], params[1]
+ * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], sigma_d[2], dsigma_d[2], ddsigma_d[2], tau_ext_hat[2], params[3]
  * outputs: u[4]
- * operations: 658
+ * operations: 666
  * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_LQR_SZ_WORK = 16 reals (128 bytes, flat); calls planar2_antagonistic_exponential_feedforward_body, planar2_antagonistic_exponential_controller_lqr_step1_body, the values between them in w
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_LQR_STACK_BOUND = 2040 bytes for the flat call, excluding libm
- * float: relative error 2.5e-07, 6.6 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_LQR_STACK_BOUND = 2096 bytes for the flat call, excluding libm
+ * float: relative error 9.0e-07, 6.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_LQR_SZ_ARG 11
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_LQR_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_LQR_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_LQR_SZ_W 12
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_LQR_SZ_WORK 16
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_LQR_STACK_BOUND 2040
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_LQR_STACK_BOUND 2096
 int planar2_antagonistic_exponential_controller_lqr(const planar2_antagonistic_exponential_real** arg, planar2_antagonistic_exponential_real** res, planar2_antagonistic_exponential_int* iw, planar2_antagonistic_exponential_real* w, int mem);
-int planar2_antagonistic_exponential_controller_lqr_flat(const planar2_antagonistic_exponential_real x[12], const planar2_antagonistic_exponential_real q_d[2], const planar2_antagonistic_exponential_real dq_d[2], const planar2_antagonistic_exponential_real ddq_d[2], const planar2_antagonistic_exponential_real q3_d[2], const planar2_antagonistic_exponential_real q4_d[2], const planar2_antagonistic_exponential_real sigma_d[2], const planar2_antagonistic_exponential_real dsigma_d[2], const planar2_antagonistic_exponential_real ddsigma_d[2], const planar2_antagonistic_exponential_real tau_ext_hat[2], const planar2_antagonistic_exponential_real params[1], planar2_antagonistic_exponential_real u[4], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_LQR_SZ_WORK]);
+int planar2_antagonistic_exponential_controller_lqr_flat(const planar2_antagonistic_exponential_real x[12], const planar2_antagonistic_exponential_real q_d[2], const planar2_antagonistic_exponential_real dq_d[2], const planar2_antagonistic_exponential_real ddq_d[2], const planar2_antagonistic_exponential_real q3_d[2], const planar2_antagonistic_exponential_real q4_d[2], const planar2_antagonistic_exponential_real sigma_d[2], const planar2_antagonistic_exponential_real dsigma_d[2], const planar2_antagonistic_exponential_real ddsigma_d[2], const planar2_antagonistic_exponential_real tau_ext_hat[2], const planar2_antagonistic_exponential_real params[3], planar2_antagonistic_exponential_real u[4], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_LQR_SZ_WORK]);
 int planar2_antagonistic_exponential_controller_lqr_work(planar2_antagonistic_exponential_int* sz_arg, planar2_antagonistic_exponential_int* sz_res, planar2_antagonistic_exponential_int* sz_iw, planar2_antagonistic_exponential_int* sz_w);
 planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_lqr_n_in(void);
 planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_lqr_n_out(void);

@@ -101,6 +101,9 @@ def manifest(model: BuiltModel, precision: str, generated: tuple[GeneratedFuncti
         "rotors": _rotors(spec),
         **({"uncertainty": spec.uncertainty.as_dict()} if spec.uncertainty else {}),  # DESIGN 9.1, only when declared
         **({"laws": _laws(model)} if model.laws else {}),  # DESIGN 9.2, only when control.laws is declared
+        **({"parameter_estimator": {"params": list(spec.estimation.params), "rows": list(spec.estimation.rows),
+                                    "forgetting_time": spec.estimation.forgetting_time}}
+           if spec.estimation else {}),  # control.estimate: laws.estimation
         "float_accuracy": accuracy,
         "notes": list(model.notes),
         "linearization": list(model.linearization),

@@ -45,8 +45,15 @@ class Transmission:
         return ca.vertcat(*[ca.SX(to_casadi(e, self.rd.substitution | {self.spec.phi: phi[i], self.spec.s: s[i]}))
                             for i, e in enumerate(exprs)])
 
+    def scale(self) -> ca.SX | float:
+        """κ per joint (`Antagonistic.stiffness_scale`), 1 when not declared."""
+        scale = self.spec.stiffness_scale
+        return ca.vertcat(*[ca.SX(to_casadi(e, self.rd.substitution)) for e in scale]) if scale else 1.0
+
     def f(self, s):
-        return self._each(self.spec.f, s, s)
+        """κ f(s): the scale rides on f (F g, f g') and on h."""
+        f = self._each(self.spec.f, s, s)
+        return f * self.scale() if self.spec.stiffness_scale else f
 
     def g(self, phi):
         return self._each(self.spec.g, phi, phi)
@@ -55,7 +62,8 @@ class Transmission:
         return self._each(self.g_slope, phi, phi)
 
     def h(self, phi, s):
-        return self._each(self.spec.h, phi, s)
+        h = self._each(self.spec.h, phi, s)
+        return h * self.scale() if self.spec.stiffness_scale else h
 
 
 def _per_joint_solve(a, b, c, d, r1, r2):
@@ -79,24 +87,27 @@ def _static_inverse(tr: Transmission, spec: ModelSpec, w, sigma):
     the guards of the inversion (entries that must be positive for a real solution; σ must exceed
     STIFFNESS_MIN, since φ = −w/σ and its derivatives blow up as σ → 0⁺).
 
-    exponential: tanh(cφ) = −c w/σ, e^{as} = σ √(1 − (c w/σ)²) / (b c);
-    quadratic:   s = (σ − a2)/a1, φ = −w/σ;
-    cubic:       a1 s² + a2 s + a3 = σ on the branch f'(s) > 0, φ = −w/σ;
+    exponential: tanh(cφ) = −c w/σ, e^{as} = σ √(1 − (c w/σ)²) / (κ b c);
+    quadratic:   s = (σ/κ − a2)/a1, φ = −w/σ;
+    cubic:       a1 s² + a2 s + a3 = σ/κ on the branch f'(s) > 0, φ = −w/σ
+    (κ the stiffness scale, 1 when not declared: the closed forms of the scaled springs);
     custom:      fixed-iteration Newton on both equations from φ₀ = −w/σ, s₀ = mid-range.
     """
     at = spec.antagonistic
     params = {k: ca.DM(v) for k, v in at.preset_parameters}
     zero = ca.SX.zeros(spec.n, 1)
+    kappa = tr.scale()
     if at.preset == "exponential":
-        a, b, c = params["a"], params["b"], params["c"]
+        a, b, c = params["a"], params["b"] * kappa if at.stiffness_scale else params["b"], params["c"]
         ratio = -c * w / sigma
         return (ca.atanh(ratio) / c, ca.log(sigma * ca.sqrt(1 - ratio * ratio) / (b * c)) / a, zero,
                 [("outside_domain", ca.vertcat(sigma - STIFFNESS_MIN, 1 - ratio * ratio))])  # |T| < σ/c
     if at.preset == "quadratic":
-        return -w / sigma, (sigma - params["a2"]) / params["a1"], zero, [("outside_domain", sigma - STIFFNESS_MIN)]
+        unscaled = sigma / kappa if at.stiffness_scale else sigma
+        return -w / sigma, (unscaled - params["a2"]) / params["a1"], zero, [("outside_domain", sigma - STIFFNESS_MIN)]
     if at.preset == "cubic":
         a1, a2, a3 = params["a1"], params["a2"], params["a3"]
-        discriminant = a2 * a2 - 4 * a1 * (a3 - sigma)
+        discriminant = a2 * a2 - 4 * a1 * (a3 - (sigma / kappa if at.stiffness_scale else sigma))
         s = (-a2 + ca.sqrt(discriminant)) / (2 * a1)
         return -w / sigma, s, zero, [("outside_domain", ca.vertcat(sigma - STIFFNESS_MIN, discriminant))]
     s_mid = ca.DM([0.5 * (lo + hi) for lo, hi in spec.range("s")])

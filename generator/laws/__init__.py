@@ -24,6 +24,7 @@ from ..families.samples import check_finite
 from ..spec.laws import LawDeclaration
 from ..spec.schema import ModelSpec
 from .adaptive import with_adaptive
+from .estimation import with_parameter_estimator
 from .gains import pd_gains
 from .law import Law
 from . import composite, passivity, robust_fl
@@ -154,7 +155,7 @@ def own_laws(model: BuiltModel) -> BuiltModel:
     """The laws of the family's model: its sampled controller where a rate is known, the adaptive law where
     declared, then the laws of `control.laws` (`with_laws`, on the sampled model: robust_fl adds to its
     continuous law), the first of them `controller` (`with_first_law`)."""
-    model = with_adaptive(model)
+    model = with_parameter_estimator(with_adaptive(model))
     if model.spec.control_rate is not None and model.has("controller"):
         model = with_sampled_controller(model, model.spec.control_rate)
     return with_first_law(with_laws(model))

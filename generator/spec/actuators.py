@@ -7,9 +7,10 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from .expressions import ExpressionError, parse, sympy_module, to_casadi
+from .expressions import ExpressionError, sympy_module, to_casadi
 from .scope import Expr, Scope, Symbol, per_joint_exprs
 from .spring import LOSS_KEYS, parse_losses, parse_spring
+from .presets import PRESETS, preset_transmission
 from .yamlnode import Node
 
 STIFFNESS_MODELS = ("direct", "second_order")
@@ -220,19 +221,6 @@ def variable_stiffness(scope: Scope, node: Node | None, root: Node, family: str,
 
 
 # Transmission presets of seed 000: f(s), g(φ), h(φ, s) with φ = q − p, and their parameters.
-PRESETS: dict[str, tuple[tuple[str, ...], str, str, str]] = {
-    "exponential": (("a", "b", "c", "d"), "exp(a*s)", "b*sinh(c*phi)", "d*(cosh(c*phi)*exp(a*s) - 1)"),
-    "quadratic": (("a1", "a2", "b1", "b2"), "a1*s + a2", "phi", "b1*s**2 + b2*phi**2"),
-    "cubic": (("a1", "a2", "a3", "b1", "b2", "b3"), "a1*s**2 + a2*s + a3", "phi", "b1*s**3 + b2*phi**2*s + b3*s"),
-}
-# what each preset needs of its parameters for g to increase and Q to be regular (checked per joint)
-PRESET_RULES: dict[str, tuple[tuple[str, str], ...]] = {
-    "exponential": (("a", "nonzero"), ("b", "positive"), ("c", "positive"), ("d", "positive")),
-    "quadratic": (("a1", "nonzero"),),
-    "cubic": (("a1", "nonzero"),),
-}
-
-
 @dataclass(frozen=True)
 class Antagonistic:
     """Antagonistic VSA joints (Palli et al. 2007): per joint
@@ -255,6 +243,9 @@ class Antagonistic:
     newton_iterations: int
     newton_tolerance: float | None  # relative residual; None: NEWTON_EPSILONS machine epsilons of the build
     drive: Drive = Drive()  # rotors: one per motor, both with the joint's rotor data
+    # κ per joint (empty: 1): the springs' torque κ F(s) g and their sum κ h, so σ = κ f(s) g'(φ); an expression
+    # of runtime parameters, so a law can run at an estimate κ̂ (`control.estimate`) or a plant be scaled
+    stiffness_scale: tuple[Expr, ...] = ()
 
     @property
     def viscous(self) -> bool:
@@ -263,34 +254,8 @@ class Antagonistic:
 
 NEWTON_EPSILONS = 256  # default Newton tolerance, in machine epsilons of the build's precision
 NEWTON_ITERATIONS = 12  # default Newton iterations of a custom transmission's static inverse
-ANTAGONISTIC_KEYS = ("transmission", "preset_parameters", "f", "g", "h", "viscous_damping", "newton") + INERTIA_KEYS
-
-
-def _preset(scope: Scope, fields: dict[str, Node], node: Node, preset: str, n: int, local: dict):
-    names, f_text, g_text, h_text = PRESETS[preset]
-    for key in ("f", "g", "h", "newton"):
-        if key in fields:
-            raise fields[key].error(f"'{key}' belongs to transmission 'custom'; preset '{preset}' defines f, g, h itself")
-    if "preset_parameters" not in fields:
-        raise node.error(f"missing required field 'preset_parameters' ({', '.join(names)}) for preset '{preset}'")
-    given = fields["preset_parameters"].mapping(names, names)
-    values = {}
-    for name in names:
-        item = given[name]
-        values[name] = tuple(v.number() for v in item.sequence(n)) if item.is_sequence() else (item.number(),) * n
-    for name, rule in PRESET_RULES[preset]:
-        bad = [v for v in values[name] if (v <= 0 if rule == "positive" else v == 0)]
-        if bad:
-            raise given[name].error(f"preset '{preset}' needs {name} {rule} (valid range: "
-                                    f"{'> 0' if rule == 'positive' else '!= 0'}), found {bad[0]:g}")
-    exprs = [tuple(_preset_expr(text, local, {k: values[k][i] for k in names}) for i in range(n))
-             for text in (f_text, g_text, h_text)]
-    return exprs, tuple((k, values[k]) for k in names)
-
-
-def _preset_expr(text: str, local: dict, values: dict[str, float]) -> Expr:
-    """A preset formula (our own text, parsed like user text) with one joint's parameter values."""
-    return parse(text, dict(local, **{k: sympy_module().Float(v) for k, v in values.items()}))
+ANTAGONISTIC_KEYS = ("transmission", "preset_parameters", "f", "g", "h", "viscous_damping", "newton",
+                     "stiffness_scale") + INERTIA_KEYS
 
 
 def antagonistic(scope: Scope, node: Node | None, root: Node, family: str, n: int) -> Antagonistic | None:
@@ -317,10 +282,11 @@ def antagonistic(scope: Scope, node: Node | None, root: Node, family: str, n: in
         parameters: tuple = ()
         iterations, tolerance = _newton(fields.get("newton"))
     else:
-        (f, g, h), parameters = _preset(scope, fields, node, preset, n, local)
+        (f, g, h), parameters = preset_transmission(fields, node, preset, n, local)
         iterations, tolerance = 0, 0.0
+    scale = per_joint_exprs(scope, fields, "stiffness_scale", n, True) if "stiffness_scale" in fields else ()
     result = Antagonistic(inertia, preset, f, g, h, s, phi, per_joint_exprs(scope, fields, "viscous_damping", n, False),
-                          parameters, iterations, tolerance, drive)
+                          parameters, iterations, tolerance, drive, scale)
     if drive.design_model == "complete":
         raise (fields.get("design_model") or fields["coupling"]).error(
             "a controller on the antagonistic complete model is not available: the dynamic extension algorithm "

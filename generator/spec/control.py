@@ -171,7 +171,7 @@ def gains(node: Node | None, root: Node, family: str, n: int, order: int | None,
         raise root.error(f"missing required field 'control' ({', '.join('control.' + law for law in laws)})")
     required = laws if family != "mixed" or stiffness_n else ("tracking",)  # a mixed arm without vsa joints
     fields = node.mapping((laws if required == laws else required) + ("rate", "compensate_load", "adaptive", "laws",
-                                                                        "gains"), required)
+                                                                        "gains", "estimate"), required)
     if family == "rigid":
         return _computed_torque(fields["computed_torque"], n), None
     stiffness = (_tracking(fields["stiffness_tracking"], n if stiffness_n is None else stiffness_n, stiffness_order)

@@ -7,8 +7,8 @@ parameters are p_plant = [the model's own runtime parameters, then the uncertain
 
     link i:    m_i → s_i m_i,  I_i → s_i I_i               (mass_scale_i, nominal 1, in [1 − w, 1 + w])
                c_i → c_i + (δx_i, δy_i, δz_i)              (com_x_i, com_y_i, com_z_i, nominal 0, in [−w, w])
-    joint j:   K_j → κ_j K_j (elastic; a declared spring τ_s → κ_j τ_s), f_j → κ_j f_j and h_j → κ_j h_j
-               (antagonistic: the springs' torque F(s) g and their sum h)           (stiffness_scale_j)
+    joint j:   K_j → κ_j K_j (elastic; a declared spring τ_s → κ_j τ_s), the antagonistic stiffness scale
+               κ_j (the springs' torque F(s) g and their sum h; its closed forms hold)  (stiffness_scale_j)
                B_j → β_j B_j (with rotors: I_spin,j → β_j I_spin,j)             (motor_inertia_scale_j)
                D_j, D_m,j, D_s,j, D_v,j → δ_j (·)                                      (damping_scale_j)
                f_j(θ̇) → φ_j f_j(θ̇)                                                    (friction_scale_j)
@@ -17,9 +17,7 @@ in this order (all links' mass factors, then all com offsets link by link x, y, 
 motor inertia, damping, friction per joint), for the quantities the uncertainty declares with a
 width > 0 and the links or joints that carry them (`uncertainty.quantity_joints`); joints are
 numbered from 1 in the names. A name already taken by a runtime parameter gets '_' appended.
-The plant spec has no sampled controller, adaptive law or load compensation (it is a plant only);
-an antagonistic preset transmission whose stiffness is uncertain becomes `custom` (its closed-form
-inverse holds only for the nominal constants).
+The plant spec has no sampled controller, adaptive law or load compensation (it is a plant only).
 """
 
 from __future__ import annotations
@@ -29,7 +27,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .actuators import NEWTON_ITERATIONS
 from .expressions import sympy_module
 from .robot import Tree
 from .schema import ModelSpec
@@ -135,12 +132,12 @@ def _section(section, joints: tuple[int, ...], symbols: dict):
             changes[name] = _scaled(getattr(section, name), joints, symbols, "damping")
     if hasattr(section, "motor_friction"):
         changes["motor_friction"] = _scaled(section.motor_friction, joints, symbols, "friction")
-    for name in ("stiffness", "spring", "f", "h"):
+    for name in ("stiffness", "spring"):
         if hasattr(section, name):
             changes[name] = _scaled(getattr(section, name), joints, symbols, "stiffness")
-    if hasattr(section, "preset") and any(("stiffness", j, "") in symbols for j in joints):
-        changes |= {"preset": "custom", "preset_parameters": (), "newton_iterations": NEWTON_ITERATIONS,
-                    "newton_tolerance": None}
+    if hasattr(section, "stiffness_scale") and any(("stiffness", j, "") in symbols for j in joints):
+        changes["stiffness_scale"] = _scaled(section.stiffness_scale or (1.0,) * len(joints), joints, symbols,
+                                             "stiffness")
     rotors = section.drive.rotors
     if rotors is not None:
         spin = tuple(v * _factor(symbols, "motor_inertia", j) for j, v in enumerate(rotors.spin_inertia))

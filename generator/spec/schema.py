@@ -28,6 +28,8 @@ from .control import compensate_load
 from .control import gains as control_gains
 from .control import rate as control_rate
 from .laws import LawDeclaration
+from .estimation import Estimation
+from .estimation import parse as parse_estimation
 from .laws import OWN_LAW
 from .laws import parse as declared_laws
 from .expressions import CONSTANTS, FUNCTIONS
@@ -77,6 +79,7 @@ class ModelSpec:
     uncertainty: Uncertainty = Uncertainty()  # how far the real robot may be from the model (DESIGN 9.1)
     laws: tuple[LawDeclaration, ...] = ()  # control.laws beyond the family's own, with their given gains (DESIGN 9.2)
     law_names: tuple[str, ...] = ()  # every law of control.laws in order, the family's own included where declared
+    estimation: Estimation | None = None  # control.estimate: runtime parameters estimated on line (laws.estimation)
 
     @property
     def n(self) -> int:
@@ -323,6 +326,7 @@ def load_spec(path: Path, runtime_values: Mapping[str, float] | None = None) -> 
         urdf_sha256=urdf_sha256,
         adaptive=adaptive_gains(fields.get("control"), family, n, len(scope.runtime)),
         laws=laws, law_names=law_names,
+        estimation=parse_estimation(fields.get("control"), family, tuple(s.name for s, _ in scope.runtime)),
     )
     if runtime_values:  # the door for other values (its uncertainty intervals are relative to the declared ones)
         return spec

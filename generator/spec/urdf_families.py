@@ -36,7 +36,7 @@ MODE_SHARE = 0.5  # of the rate rule's ω_max T = RATE_PHASE, for the placeholde
 VSA_SPAN = 10.0  # a vsa joint's k range: [K / VSA_SPAN, K]
 GEAR_RATIO = 100  # the rotors' placeholder ratio: spin inertia B / ratio²
 STIFFNESS_MODELS = ("direct", "second_order")
-# antagonistic presets (`spec.actuators.PRESETS`) with parameters and ranges that fit together:
+# antagonistic presets (`spec.presets.PRESETS`) with parameters and ranges that fit together:
 # σ(s, φ) = f(s) g'(φ) over s, and the torque f(s) g(φ) over the deflection
 TRANSMISSIONS = {
     "exponential": ({"a": 1.0, "b": 5.0, "c": 2.0, "d": 0.1}, (1.0, 3.0), (30.0, 150.0),

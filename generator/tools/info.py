@@ -59,6 +59,12 @@ def describe(model: BuiltModel) -> str:
     if model.has("regressor"):
         lines += _identification(model)
     lines += _laws(model)
+    estimation = spec.estimation
+    if estimation is not None:
+        lines.append(f"parameter estimate (control.estimate): {', '.join(estimation.params)} by recursive least squares "
+                     f"on the rates of {', '.join(estimation.rows)} (parameter_estimator_step), forgetting "
+                     + (f"time {estimation.forgetting_time:g} s" if estimation.forgetting_time else "none")
+                     + "; the laws and the observer run at the estimate")
     for note in model.notes:
         lines.append(f"note: {note}")
     return "\n".join(lines)
@@ -66,7 +72,8 @@ def describe(model: BuiltModel) -> str:
 
 def _laws(model: BuiltModel) -> list[str]:
     """The laws beside the family's own (control.laws): kind, function, per-joint gains and their rules."""
-    lines = ["laws (control.laws; the first is the family's own, `controller`):"] if model.laws else []
+    first = model.spec.law_names[0] if model.spec.law_names else ""
+    lines = [f"laws (control.laws; the first, {first}, is also `controller`):"] if model.laws else []
     for law in model.laws:
         lines.append(f"  {law.name} ({law.kind}): {law.function}, from {'; '.join(law.uses)}")
         for key, values in law.gains:

@@ -29,6 +29,7 @@ import numpy as np
 from ..emit.codegen import RenderedOutput, render
 from ..errors import printable
 from ..families.model import BuiltModel
+from ..laws.estimation import STEP
 from ..laws.sampled import CONTINUOUS
 from ..families.samples import arguments, evaluate
 from ..progress import bar
@@ -42,6 +43,7 @@ from .plant import plant
 from .regressors import regressors
 from .results import CheckResult, measured, relative_error, worst
 from .rounding import float_checks, stated_checks
+from .estimation import estimation
 from .laws import laws
 from .sampled import sampled
 from .zero_dynamics import zero_dynamics
@@ -193,7 +195,8 @@ def _double_stages(model: BuiltModel, workdir: Path, seed: int, samples: int) ->
                  lambda lib: compensation(lib, model, sampler(10), samples)),
                 (model.has("plant_dynamics"), "plant", lambda lib: plant(lib, model, sampler(7), samples)),
                 (model.has("jacobian"), "kinematics", lambda lib: kinematics(lib, model, sampler(6), samples)),
-                (bool(model.laws), "laws", lambda lib: laws(lib, model, sampler(12), samples))]
+                (bool(model.laws), "laws", lambda lib: laws(lib, model, sampler(12), samples)),
+                (model.has(STEP), "estimation", lambda lib: estimation(lib, model, sampler(13), samples))]
     stages += [(name, check) for applies, name, check in optional if applies]
     return stages + [("regressors", lambda lib: regressors(lib, model, sampler(11), samples)),
                      ("flat API", lambda lib: [flat_status_checks(model, lib, sampler(4), samples)])]

@@ -22,7 +22,7 @@ from ...verify.ccompile import compile_shared
 from .harness import STATUS, LoopLayout
 
 _PROCESS_CACHE: list[tempfile.TemporaryDirectory] = []
-SIZES = 9
+SIZES = 10
 
 
 def cache_directory() -> Path:
@@ -67,6 +67,7 @@ class LoopRun:
     u: np.ndarray  # (done, nu_law) the law's output
     plant_u: np.ndarray  # (done, nu) what the plant received (clipped)
     tau_hat: np.ndarray  # (done, n) the observer's estimate (zeros without one)
+    params: np.ndarray  # (done, np_ctrl) the params the laws ran with (the parameter estimate; else p_ctrl)
     clipped: np.ndarray  # (done,) entries clipped per sample
     done: int
     status: tuple[int, int, int]
@@ -78,7 +79,7 @@ class LoopRun:
         what, sample, code = self.status
         if not what:
             return None
-        return f"{STATUS[what]} {'returned status %d' % code if what < 4 else 'diverged'} at sample {sample}"
+        return f"{STATUS[what]} {'returned status %d' % code if what != 4 else 'diverged'} at sample {sample}"
 
 
 def _pointer(array: np.ndarray, kind=ctypes.c_double):
@@ -118,10 +119,11 @@ class ClosedLoop:
         limits = [vector(u_min, lay.nu, -np.inf), vector(u_max, lay.nu, np.inf)]
         x, xi = np.zeros((steps + 1, lay.nx)), np.zeros((steps + 1, max(lay.n_xi, 1)))
         u, plant_u, tau_hat = np.zeros((steps, lay.nu_law)), np.zeros((steps, lay.nu)), np.zeros((steps, lay.n))
+        params = np.zeros((steps, max(lay.np_ctrl, 1)))
         clipped, status, timing = np.zeros(max(steps, 1), np.intc), np.zeros(3, np.intc), np.zeros(2)
         done = self.function(*[_pointer(a) for a in inputs[:7]], ctypes.c_ulonglong(seed & (2 ** 64 - 1)),
                              ctypes.c_int(steps), ctypes.c_int(substeps), ctypes.c_double(dt),
-                             *[_pointer(a) for a in limits + [x, xi, u, plant_u, tau_hat]],
+                             *[_pointer(a) for a in limits + [x, xi, u, plant_u, tau_hat, params]],
                              _pointer(clipped, ctypes.c_int), _pointer(status, ctypes.c_int), _pointer(timing))
         return LoopRun(x[:done + 1], xi[:done + 1, :lay.n_xi], u[:done], plant_u[:done], tau_hat[:done],
-                       clipped[:done], done, tuple(int(s) for s in status), float(timing[0]), float(timing[1]))
+                       params[:done, :lay.np_ctrl], clipped[:done], done, tuple(int(s) for s in status), float(timing[0]), float(timing[1]))

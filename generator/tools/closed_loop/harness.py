@@ -3,6 +3,7 @@ function of its own, and the loop that calls them (`templates/closed_loop.c.j2`)
 
 Per sample i, with the measured state x̃_i = x_i + n_i (n_i seeded Gaussian noise):
 
+    [estimator]    e_i, p_c = parameter_estimator_step(e_(i−1), x̃_i, u_(i−1), dt, p_0)   (_init at i = 0, p_c = p_0)
     [observer]     p̂_i, τ̂_i = observer_step(x̃_i, [u_(i−1)], p̂_(i−1), L, dt, p_c)   (observer_init at i = 0)
     law            u_i = controller(x̃_i, ξ_i, rows_i, [τ̂_i], p_c)  or computed_torque(q̃_i, q̃̇_i, rows_i, p_c)
     [compensator]  v_i, ξ_(i+1) = compensator_step((x̃_i, ξ_i), u_i, dt, p_c)           (else v_i = u_i)
@@ -24,10 +25,12 @@ from ...emit.codegen import _environment
 from ...emit.cprinter import c_parameters, print_body, real_type
 from ...errors import UserError
 from ...families.load import LOAD_INPUT
+from ...laws.estimation import INIT, STEP
 from ...spec.outputs import PARAMS
 from ...verify.ccompile import FunctionInfo
 
-STATUS = {1: "the law", 2: "the momentum observer", 3: "the compensator step", 4: "the plant state"}
+STATUS = {1: "the law", 2: "the momentum observer", 3: "the compensator step", 4: "the plant state",
+          5: "the parameter estimator"}
 
 
 @dataclass(frozen=True)
@@ -50,6 +53,7 @@ class LoopLayout:
     np_ctrl: int
     np_plant: int
     n_hat: int
+    n_e: int = 0  # the parameter estimator's state (0: none)
 
     @property
     def n_row(self) -> int:
@@ -58,7 +62,7 @@ class LoopLayout:
     @property
     def sizes(self) -> tuple[int, ...]:
         return (self.nx, self.nu, self.n, self.n_xi, self.nu_law, self.n_row, self.np_ctrl, self.np_plant,
-                self.n_hat)
+                self.n_hat, self.n_e)
 
     @property
     def symbol(self) -> str:
@@ -100,8 +104,9 @@ def layout(model: str, precision: str, functions: dict[str, FunctionInfo], law: 
     nu_law = info.outputs[0][1]
     if n_xi == 0 and nu_law != nu:
         raise _refuse(model, f"a law of {nu_law} outputs on a plant of {nu} inputs")
+    n_e = functions[INIT].outputs[0][1] if INIT in functions else 0
     return LoopLayout(model, precision, law, observer, compensate, n_xi > 0, nx, nu, n, n_xi, nu_law, rows,
-                      params[0] if params else 0, np_plant, n_hat)
+                      params[0] if params else 0, np_plant, n_hat, n_e)
 
 
 def _call(layout: LoopLayout, info: FunctionInfo, names: dict[str, str]) -> str:
@@ -120,10 +125,15 @@ def _call(layout: LoopLayout, info: FunctionInfo, names: dict[str, str]) -> str:
 
 def _calls(layout: LoopLayout, functions: dict[str, FunctionInfo]) -> dict[str, str]:
     """The C calls of the law, the observer and the compensator, their arguments by input name."""
-    common = {"x": "meas", PARAMS: "p_ctrl_r", "dt": "dt_r"}
+    common = {"x": "meas", PARAMS: "p_run" if layout.n_e else "p_ctrl_r", "dt": "dt_r"}
     law = common | {"q": "meas", "dq": f"meas + {layout.n}", LOAD_INPUT: "tau_hat" if layout.compensate else "zero_n",
                     functions[layout.law].outputs[0][0]: "u"}
     calls = {"law": _call(layout, functions[layout.law], law)}
+    if layout.n_e:  # the estimator reads the controller's own values and gives the laws their estimate
+        own = common | {PARAMS: "p_ctrl_r"}
+        calls["estimator_init"] = _call(layout, functions[INIT], own | {"e": "e_state"})
+        calls["estimator_step"] = _call(layout, functions[STEP], own | {
+            "e": "e_state", "u": "u_prev", "e_next": "e_next", "params_hat": "p_run"})
     if layout.observer:
         calls["observer_init"] = _call(layout, functions["observer_init"], common | {"p_hat": "p_hat"})
         calls["observer_step"] = _call(layout, functions["observer_step"], common | {
@@ -157,7 +167,8 @@ def harness_source(layout: LoopLayout, functions: dict[str, FunctionInfo], model
     call = [buffers[k] for k in printed.inputs_read] + ["dx"] * len(printed.outputs_written)
     real = real_type(layout.model)
     upper = layout.model.upper()
-    called = [layout.law] + (["observer_init", "observer_step"] if layout.observer else []) \
+    called = [layout.law] + ([INIT, STEP] if layout.n_e else []) \
+        + (["observer_init", "observer_step"] if layout.observer else []) \
         + (["compensator_step"] if layout.compensator else [])
     select = "".join(f"#define {upper}_{name}\n" for name in ["SELECT"] + [f"WITH_{c.upper()}" for c in called])
     context = {
@@ -170,7 +181,8 @@ def harness_source(layout: LoopLayout, functions: dict[str, FunctionInfo], model
         "nx": layout.nx, "nu": layout.nu, "n": layout.n, "n_xi": layout.n_xi, "nu_law": layout.nu_law,
         "n_row": layout.n_row, "np_ctrl": layout.np_ctrl, "n_hat": layout.n_hat,
         "n_meas": layout.nx + layout.n_xi, "n_row_alloc": max(1, layout.n_row), "np_ctrl_alloc": max(1, layout.np_ctrl),
-        "n_xi_alloc": max(1, layout.n_xi), "n_hat_alloc": max(1, layout.n_hat),
+        "n_xi_alloc": max(1, layout.n_xi), "n_hat_alloc": max(1, layout.n_hat), "n_e": layout.n_e,
+        "n_e_alloc": max(1, layout.n_e),
         "work": f"{layout.model.upper()}_SZ_WORK_MAX",
     } | _calls(layout, functions)
     return _environment().get_template("closed_loop.c.j2").render(context)

@@ -12,6 +12,7 @@ import numpy as np
 from ...emit.codegen import RenderedOutput
 from ...errors import UserError
 from ...families.model import BuiltModel
+from ...laws.adaptive import ESTIMATE
 from ...spec.experiment import Experiment
 from ...verify.ccompile import Library
 from ..closed_loop.compiled import ClosedLoop, LoopRun, compile_source
@@ -94,7 +95,10 @@ def _record(controller: Controller, out: LoopRun) -> None:
         controller.extension[:done + 1] = out.xi
     if controller.observer:
         controller.tau_hat[:done] = out.tau_hat
-    for i in range(done):
+    for name, k in controller.params.recorded:  # the parameter estimate the laws ran with
+        controller.ff_records[f"{ESTIMATE}:{name}"] = list(out.params[:done, k])
+    for i in range(done):  # at the params the law ran with there
+        controller.p_run = out.params[i] if controller.params.active else controller.p
         controller.record_feedforward(i)
     controller.calls = done + (1 if out.status[0] in (3, 4) else 0)  # the law ran at that sample
 

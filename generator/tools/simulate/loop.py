@@ -21,6 +21,7 @@ from ...spec.outputs import PARAMS, component_names, jet_names
 from ...verify.ccompile import Library
 from ..feedforward import heun_step
 from ..sampled_map import law_label
+from .estimate import ParameterEstimate
 from .metrics import Result, run_units
 from .plant import PLANT_TOLERANCE, Plant, build_plant, initial_state, mismatched_plant, offset_state
 
@@ -34,17 +35,17 @@ class Controller:
 
     def __init__(self, model: BuiltModel, experiment: Experiment, library: Library, t: np.ndarray):
         spec = model.spec
-        self.library, self.n, self.family = library, spec.n, spec.family
-        self.dt = 1.0 / experiment.rate
+        self.library, self.n, self.family, self.dt = library, spec.n, spec.family, 1.0 / experiment.rate
         # k = τ_k held by the compensator: the direct vsa model, and a mixed arm's vsa joints
         self.direct = spec.variable_stiffness is not None and spec.variable_stiffness.stiffness_model == "direct"
         self.xi_size = sum(b.size for b in dict(model.layout).get("xi", ()))  # compensator states, kept here
         chosen = dict(experiment.controller_parameters)
         self.p = np.array([chosen.get(s.name, v) for s, v in spec.runtime_parameters], dtype=float)
+        estimated = spec.estimation.params if spec.estimation else ()
+        self.params, self.p_run = ParameterEstimate(library, spec.runtime_names, estimated, self.p, self.dt), self.p
         self.jets = reference_jets(model, experiment, t)
         r_q = dict(model.chains)["q"][0] if "q" in dict(model.chains) else 2
-        self.q_jet = experiment.q.jet(t, r_q)
-        self.q_names = jet_names("q", r_q)
+        self.q_jet, self.q_names = experiment.q.jet(t, r_q), jet_names("q", r_q)
         self.key = STIFFNESS_KEY.get(self.family) if experiment.stiffness is not None else None
         r_s = dict(model.chains).get(self.key, (2,))[0]  # 2, or what a dynamic extension reached
         self.s_jet = experiment.stiffness.jet(t, r_s) if experiment.stiffness is not None else None
@@ -64,8 +65,7 @@ class Controller:
         self.last_u = None
         self.gains = np.array(experiment.observer_gains or (DEFAULT_OBSERVER_GAIN,) * self.n)
         self.tau_hat = np.zeros((len(t) - 1, self.n)) if self.observer else None
-        self.p_hat = None
-        self.estimate_params = None  # the adaptive law's π̂
+        self.p_hat = self.estimate_params = None  # the observer's state; the adaptive law's π̂
         self.p_names = spec.runtime_names
         self.extension = np.zeros((len(t), self.xi_size)) if self.xi_size else None
         self.q_guess = np.array(experiment.guess) if experiment.guess is not None else None
@@ -90,7 +90,7 @@ class Controller:
         if name in self.s_names:
             return self.s_jet[self.s_names.index(name)][i]
         if name == PARAMS:
-            return self.p
+            return self.p_run
         if name == "q_guess":  # the feedforward's inverse kinematics starts from its previous solution
             return self.q_guess
         if name == "phi_d":
@@ -102,7 +102,7 @@ class Controller:
     def estimate(self, i: int, x_model: np.ndarray) -> None:
         """τ̂_ext at sample i: the observer starts at the first sample and then takes each next one
         (with the input held over the interval before it, where its model needs that)."""
-        pc = [self.p] if len(self.p) else []
+        pc = [self.p_run] if len(self.p) else []
         if i == 0:
             self.p_hat = self.library.call("observer_init", x_model, *pc)[0]
             return
@@ -112,7 +112,7 @@ class Controller:
 
     def command(self, i: int, measured: np.ndarray) -> np.ndarray:
         """u at sample i from the measured plant state (RuntimeError when a call fails)."""
-        n = self.n
+        n, self.p_run = self.n, self.params.update(i, measured, self.last_u, self.ff_records)
         if self.observer:
             self.estimate(i, np.concatenate([measured, self.extension[i]]) if self.xi_size else measured)
         if self.law == "adaptive_step":  # the estimate is the law's own state, from the controller's params on

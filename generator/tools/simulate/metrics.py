@@ -207,7 +207,7 @@ def summary(result: Result) -> str:
     estimates = {key.partition(":")[2]: np.asarray(v) for key, v in result.feedforward.items()
                  if key.startswith(ESTIMATE + ":") and len(v)}
     if estimates:
-        lines.append("  adaptive estimate at the end: " + ", ".join(
+        lines.append("  parameter estimate at the end: " + ", ".join(
             f"{name} = {v[-1]:.6g} (from {v[0]:.6g}, max {np.max(np.abs(v)):.4g})" for name, v in estimates.items()))
     lines.append(f"  controller calls {result.calls}, wall time {result.wall_time:.2f} s "
                  f"(controller {result.controller_time:.2f} s, plant {result.plant_time:.2f} s)")
