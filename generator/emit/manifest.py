@@ -104,6 +104,10 @@ def manifest(model: BuiltModel, precision: str, generated: tuple[GeneratedFuncti
         **({"parameter_estimator": {"params": list(spec.estimation.params), "rows": list(spec.estimation.rows),
                                     "forgetting_time": spec.estimation.forgetting_time}}
            if spec.estimation else {}),  # control.estimate: laws.estimation
+        **({"sensors": {"measured": [{"name": name, "resolution": step, "noise": std}
+                                     for name, step, std in spec.sensors.blocks],
+                        "delay": spec.sensors.delay, "estimator": model.estimator}}
+           if spec.sensors else {}),  # DESIGN 9.3: what is measured, and the estimator's design
         "float_accuracy": accuracy,
         "notes": list(model.notes),
         "linearization": list(model.linearization),

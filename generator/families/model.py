@@ -95,6 +95,7 @@ class BuiltModel:
     link_force: ca.Function | None = None  # F(x, u[, p]) with M q̈ + N = F + τ_ext: the momentum observer's model
     zero_dynamics: ZeroDynamics | None = None  # input-output linearization: the zero dynamics at sample equilibria
     laws: tuple = ()  # the laws stage's records (`laws.law.Law`) of the laws beside the family's own
+    estimator: dict | None = None  # the state estimator's design figures (`laws.state_estimator`), with sensors
 
     def generated(self, name: str) -> GeneratedFunction:
         for generated in self.functions:

@@ -25,6 +25,7 @@ from ..spec.laws import LawDeclaration
 from ..spec.schema import ModelSpec
 from .adaptive import with_adaptive
 from .estimation import with_parameter_estimator
+from .state_estimator import with_state_estimator
 from .gains import pd_gains
 from .law import Law
 from . import composite, passivity, robust_fl
@@ -158,7 +159,7 @@ def own_laws(model: BuiltModel) -> BuiltModel:
     model = with_parameter_estimator(with_adaptive(model))
     if model.spec.control_rate is not None and model.has("controller"):
         model = with_sampled_controller(model, model.spec.control_rate)
-    return with_first_law(with_laws(model))
+    return with_state_estimator(with_first_law(with_laws(model)))
 
 
 def build_model(spec: ModelSpec) -> BuiltModel:

@@ -31,6 +31,8 @@ from .laws import LawDeclaration
 from .estimation import Estimation
 from .estimation import parse as parse_estimation
 from .laws import OWN_LAW
+from .sensors import Sensors
+from .sensors import parse as parse_sensors
 from .laws import parse as declared_laws
 from .expressions import CONSTANTS, FUNCTIONS
 from .files import read_input
@@ -80,6 +82,7 @@ class ModelSpec:
     laws: tuple[LawDeclaration, ...] = ()  # control.laws beyond the family's own, with their given gains (DESIGN 9.2)
     law_names: tuple[str, ...] = ()  # every law of control.laws in order, the family's own included where declared
     estimation: Estimation | None = None  # control.estimate: runtime parameters estimated on line (laws.estimation)
+    sensors: Sensors | None = None  # what the controller measures (DESIGN 9.3); None: the laws take the state
 
     @property
     def n(self) -> int:
@@ -139,7 +142,7 @@ class ModelSpec:
 
 TOP_KEYS = ("name", "family", "description", "precision", "parameters", "runtime_parameters",
             "gravity", "links", "explicit", "elastic", "vsa", "antagonistic", "mixed", "ranges", "control",
-            "experiment", "imported", "outputs", "limits", "frames", "uncertainty")
+            "experiment", "imported", "outputs", "limits", "frames", "uncertainty", "sensors")
 IMPORTED_KEYS = ("from", "sha256", "vsagen", "robot", "merged_fixed_joints", "locked_joints", "renamed",
                  "range_sources", "placeholders")
 # q3, q4: jerk and snap of reference jets; deflection: θ − q of elastic joints
@@ -325,7 +328,7 @@ def load_spec(path: Path, runtime_values: Mapping[str, float] | None = None) -> 
         transmissions=kinds if family == "mixed" else (),
         urdf_sha256=urdf_sha256,
         adaptive=adaptive_gains(fields.get("control"), family, n, len(scope.runtime)),
-        laws=laws, law_names=law_names,
+        laws=laws, law_names=law_names, sensors=parse_sensors(fields.get("sensors"), family),
         estimation=parse_estimation(fields.get("control"), family, tuple(s.name for s, _ in scope.runtime)),
     )
     if runtime_values:  # the door for other values (its uncertainty intervals are relative to the declared ones)

@@ -59,6 +59,8 @@ def describe(model: BuiltModel) -> str:
     if model.has("regressor"):
         lines += _identification(model)
     lines += _laws(model)
+    if spec.sensors is not None:
+        lines += _sensors(model)
     estimation = spec.estimation
     if estimation is not None:
         lines.append(f"parameter estimate (control.estimate): {', '.join(estimation.params)} by recursive least squares "
@@ -68,6 +70,18 @@ def describe(model: BuiltModel) -> str:
     for note in model.notes:
         lines.append(f"note: {note}")
     return "\n".join(lines)
+
+
+def _sensors(model: BuiltModel) -> list[str]:
+    """What is measured, and the estimator (`laws.state_estimator`) with the rule of its gain."""
+    sensors, design = model.spec.sensors, model.estimator
+    measured = ", ".join(f"{name} ({'resolution %g' % step if step else 'continuous'}"
+                         + (f", noise {std:g}" if std else "") + ")" for name, step, std in sensors.blocks)
+    return [f"sensors: {measured}; delay {sensors.delay} sample(s)",
+            f"  estimator_step: constant-gain extended Kalman filter, RK4 prediction in {design['substeps']} "
+            f"substep(s), gain of the stationary filter at rest at the design configuration with a random "
+            f"acceleration of {design['sigma_a']:.3g} on every rate row (spectral radius {design['spectral_radius']:.4f}, "
+            f"target {design['target_radius']:.4f}: 5 x the tracking poles' magnitude)"]
 
 
 def _laws(model: BuiltModel) -> list[str]:

@@ -30,6 +30,7 @@ from ..emit.codegen import RenderedOutput, render
 from ..errors import printable
 from ..families.model import BuiltModel
 from ..laws.estimation import STEP
+from ..laws.state_estimator import STEP as ESTIMATOR_STEP
 from ..laws.sampled import CONTINUOUS
 from ..families.samples import arguments, evaluate
 from ..progress import bar
@@ -46,6 +47,7 @@ from .rounding import float_checks, stated_checks
 from .estimation import estimation
 from .laws import laws
 from .sampled import sampled
+from .state_estimator import state_estimator
 from .zero_dynamics import zero_dynamics
 
 DOUBLE_TOLERANCE = 1e-12
@@ -196,7 +198,9 @@ def _double_stages(model: BuiltModel, workdir: Path, seed: int, samples: int) ->
                 (model.has("plant_dynamics"), "plant", lambda lib: plant(lib, model, sampler(7), samples)),
                 (model.has("jacobian"), "kinematics", lambda lib: kinematics(lib, model, sampler(6), samples)),
                 (bool(model.laws), "laws", lambda lib: laws(lib, model, sampler(12), samples)),
-                (model.has(STEP), "estimation", lambda lib: estimation(lib, model, sampler(13), samples))]
+                (model.has(STEP), "estimation", lambda lib: estimation(lib, model, sampler(13), samples)),
+                (model.has(ESTIMATOR_STEP), "state estimator",
+                 lambda lib: state_estimator(lib, model, sampler(14), samples))]
     stages += [(name, check) for applies, name, check in optional if applies]
     return stages + [("regressors", lambda lib: regressors(lib, model, sampler(11), samples)),
                      ("flat API", lambda lib: [flat_status_checks(model, lib, sampler(4), samples)])]
