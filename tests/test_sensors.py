@@ -78,3 +78,29 @@ def test_joint_torques_give_the_link_positions_at_once(tmp_path):
 def test_bad_sensors(tmp_path, capsys, source, sensors, where, message):
     text = source.read_text(encoding="utf-8") + "\n" + sensors
     run_bad(tmp_path, capsys, text, line=line_of(text, where) if text.count(where) == 1 else None, contains=(message,))
+
+
+def test_simulate_runs_the_sensors_and_the_estimator(tmp_path, capsys):
+    """planar2_elastic with motor encoders only (2^19 counts/rev behind a gear of 100) and a delay of 1: the law
+    runs at the estimate (tracking as without sensors, 4.5e-5 rad), the estimate's error is reported per block,
+    and the C loop of --plant c runs the same sensors, estimator and delay."""
+    from vsagen.cli import main
+    path = _variant(tmp_path, ELASTIC, SENSORS["motors"] + "  delay: 1\n", "s_loop")
+    reports = []
+    for plant in ("internal", "c"):
+        main(["simulate", str(path), "-o", str(tmp_path / plant), "--no-plots", "--json", "--duration", "2"]
+             + (["--plant", "c"] if plant == "c" else []))
+        reports.append(json.loads(capsys.readouterr().out))
+    for report in reports:
+        assert set(report["estimation_error"]) == {"q", "dq", "theta", "dtheta"}
+        assert report["estimation_error"]["q"] < 1e-5 and max(report["position_error_max"]) < 2e-4
+    np.testing.assert_allclose(reports[1]["position_error_max"], reports[0]["position_error_max"], rtol=0.05)
+
+
+def test_the_delay_line_holds_the_input_back():
+    """Sensing.hold with a delay of 2: the plant gets zeros, then the law's output of two samples before."""
+    from vsagen.tools.simulate.sensing import Sensing
+    sensing = Sensing.__new__(Sensing)
+    sensing.active, sensing.delay, sensing.queue, sensing.last_u = True, 2, [], None
+    out = [sensing.hold(np.array([float(k)])) for k in range(5)]
+    assert [float(v[0]) for v in out] == [0.0, 0.0, 0.0, 1.0, 2.0] and sensing.last_u[0] == 4.0

@@ -156,8 +156,10 @@ def test_load_step_and_observer_estimate(workdir, tmp_path):
     assert result.diverged is None
     assert np.max(np.abs(result.tau_ext_hat[-1] - np.array(load))) <= 1e-6 * np.max(np.abs(load))
     # no load: only the observer's discretization (dt = 1 ms) during the move, 1.1e-8 N m (forward
-    # Euler, its discretization before: ~1e-2)
-    assert np.max(np.abs(result.tau_ext_hat[:900])) <= 1e-5 * np.max(np.abs(load))
+    # Euler, its discretization before: ~1e-2); in the first 0.2 s the springs' estimate κ̂ (control.estimate)
+    # settles from the initial error's transient, and the observer, which runs at κ̂, reads its 1e-4 as a load
+    assert np.max(np.abs(result.tau_ext_hat[200:900])) <= 1e-5 * np.max(np.abs(load))
+    assert np.max(np.abs(result.tau_ext_hat[:200])) <= 1e-3 * np.max(np.abs(load))
     # the law does not use the estimate (tau_ext_hat = 0; tests/test_compensation.py feeds it): M^-1 tau_ext
     # biases its q̈ by ~6 rad/s², x P_2/P_0 ~ 8e-3 per joint
     assert result.metrics()["position_max"] <= 0.2

@@ -315,7 +315,7 @@ def render(model: BuiltModel, precision: str | None = None, casadi: bool = False
     functions = [_function_data(name, g, precision, printed, callers.get(g.name, []), set(names[k + 1:]))
                  for k, g in enumerate(generated)]
     layout = [{"name": key, "size": sum(b.size for b in blocks), "blocks": blocks} for key, blocks in model.layout]
-    checked = rate_check(name, spec.control_rate, functions, precision, model.own_law)
+    checked = rate_check(name, spec.control_rate, functions, precision, model.linearizing_law)
     context = {
         "banner": FreeText(banner(spec.source)), "model": name, "MODEL": name.upper(), "family": spec.family,
         "description": FreeText(spec.description or name), "precision": precision, "real": real, "int": int_type(name),

@@ -25,8 +25,8 @@ def _laws(model: BuiltModel) -> list[dict]:
     declared one (`laws.law.Law.as_dict`) and the family's own (its function `model.own_law`; last when not
     declared, as it is generated all the same)."""
     spec = model.spec
-    rigid = spec.family == "rigid"
-    own = {"name": OWN_LAW[spec.family], "function": model.own_law, "kind": "tracking",
+    rigid = model.own_law == "computed_torque"  # (a rigid arm with declared outputs: feedback linearization)
+    own = {"name": OWN_LAW["rigid" if rigid else "elastic"], "function": model.own_law, "kind": "tracking",
            "uses": ["inverse_dynamics"] if rigid else ["psi", "alpha", "decoupling"],
            "gains": {"coefficients": [list(c) for c in spec.gains.coefficients]}}
     entries = {law.name: law.as_dict() for law in model.laws} | {own["name"]: own}

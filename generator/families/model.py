@@ -111,10 +111,17 @@ class BuiltModel:
 
     @property
     def own_law(self) -> str:
-        """The generated function of the family's own law: `computed_torque` on a rigid arm, else `controller`,
+        """The generated function of the family's own law: `computed_torque` on a rigid arm (but with declared
+        outputs), else `controller`,
         or `controller_feedback_linearization` once the laws stage made another declared law `controller`."""
-        if self.spec.family == "rigid":
+        if self.spec.family == "rigid" and self.has("computed_torque"):  # (declared outputs: feedback linearization)
             return "computed_torque"
+        return OWN_CONTROLLER if self.has(OWN_CONTROLLER) else "controller"
+
+    @property
+    def linearizing_law(self) -> str:
+        """The feedback-linearization law's function (sampled where a rate is known): `controller`, or
+        `controller_feedback_linearization` once the laws stage made another declared law `controller`."""
         return OWN_CONTROLLER if self.has(OWN_CONTROLLER) else "controller"
 
     @property

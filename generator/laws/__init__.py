@@ -142,7 +142,7 @@ def with_first_law(model: BuiltModel) -> BuiltModel:
     if not first:
         return model
     functions = model.functions
-    if model.own_law == "controller":
+    if model.has("controller"):
         functions = recalled(tuple(renamed(g, OWN_CONTROLLER) if g.name == "controller" else g for g in functions),
                              {"controller": OWN_CONTROLLER})
     target = next(law.function for law in model.laws if law.name == first)

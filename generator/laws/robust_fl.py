@@ -67,7 +67,7 @@ def components(model: BuiltModel) -> list[tuple[str, int, int, np.ndarray]]:
 
 def own_law(model: BuiltModel) -> str:
     """The continuous feedback-linearization law robust_fl adds its term to."""
-    return CONTINUOUS if model.has(CONTINUOUS) else model.own_law
+    return CONTINUOUS if model.has(CONTINUOUS) else model.linearizing_law
 
 
 def applies(model: BuiltModel) -> str | None:

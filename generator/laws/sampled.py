@@ -107,9 +107,9 @@ def _guards(law: GeneratedFunction, at_sample: list[ca.SX], at_middle: list[ca.S
 
 
 def with_sampled_controller(model: BuiltModel, rate: float) -> BuiltModel:
-    """The model with its own law (`controller`, or `model.own_law`) the sampled law for `rate` and the
+    """The model with its own law (`controller`, or `model.linearizing_law`) the sampled law for `rate` and the
     continuous law renamed `controller_continuous` (in its place; the sampled law just before it)."""
-    own = model.own_law
+    own = model.linearizing_law
     functions: list[GeneratedFunction] = []
     for g in continuous_only(model).functions:
         functions += [renamed(g, CONTINUOUS)] if g.name == own else [g]
@@ -121,11 +121,11 @@ def with_sampled_controller(model: BuiltModel, rate: float) -> BuiltModel:
 
 
 def continuous_only(model: BuiltModel) -> BuiltModel:
-    """The model as its family built it: its own law (`controller`, or `model.own_law`) the continuous law,
+    """The model as its family built it: its own law (`controller`, or `model.linearizing_law`) the continuous law,
     no sampled one."""
     if not model.has(CONTINUOUS):
         return model
-    own = model.own_law
+    own = model.linearizing_law
     functions = tuple(renamed(g, own) if g.name == CONTINUOUS else g for g in model.functions if g.name != own)
     return dataclasses.replace(model, functions=recalled(functions, {CONTINUOUS: own}))
 

@@ -53,8 +53,7 @@ def measurement(model: BuiltModel, x: ca.SX, p: list) -> ca.SX:
     rows = []
     for name in model.spec.sensors.names:
         if name == "tau_j":
-            force = model.link_force(x, ca.SX.zeros(model.function("dynamics").size1_in(1)), *p)
-            rows.append(force if model.spec.family != "antagonistic" else -force)
+            rows.append(model.link_force(x, ca.SX.zeros(model.function("dynamics").size1_in(1)), *p))
         else:
             b = blocks[name]
             rows.append(x[b.offset:b.offset + b.size])

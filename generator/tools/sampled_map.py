@@ -53,7 +53,7 @@ def model_laws(model: BuiltModel) -> tuple[tuple[str, str], ...]:
     which the firmware runs."""
     law_name(model)
     spec = model.spec
-    own = OWN_LAW[spec.family]
+    own = "computed_torque" if model.own_law == "computed_torque" else OWN_LAW["elastic"]  # feedback linearization
     functions = {law.name: law.function for law in model.laws} | {own: model.own_law}
     order = spec.law_names + (() if own in spec.law_names else (own,))
     return tuple((name, "controller" if k == 0 and spec.controller_law else functions[name])
@@ -65,7 +65,7 @@ def law_label(model: BuiltModel, law: str) -> str:
     function (`controller` that is another declared law: `controller_<law>`), computed_torque by its name."""
     if law == "controller" and model.spec.controller_law:
         return f"controller_{model.spec.controller_law}"
-    if law == model.own_law and law != "computed_torque":
+    if law == model.linearizing_law:
         return "sampled" if model.has(CONTINUOUS) else "continuous"
     return law
 

@@ -59,7 +59,7 @@ def loaded_chains(model: BuiltModel, sampler: Sampler) -> ca.Function:
 def compensation(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) -> list:
     chains = Chains(lib, model, sampler)
     loaded = loaded_chains(model, sampler)
-    law = CONTINUOUS if model.has(CONTINUOUS) else model.own_law
+    law = CONTINUOUS if model.has(CONTINUOUS) else model.linearizing_law
     n_top = len(model.top_map)
 
     def at(x, p, load):

@@ -279,7 +279,7 @@ class Chains:
         x, _, p = self.draw()
         jets, x_sample = self.jets(p)
         v = self.tracking(self.call("psi", x, p=p)[0], jets)
-        law = CONTINUOUS if self.model.has(CONTINUOUS) else self.model.own_law
+        law = CONTINUOUS if self.model.has(CONTINUOUS) else self.model.linearizing_law
         return relative_error(self.call(law, x, *self.reference(law, jets, x_sample, p), p=p)[0],
                               self.call("linearizing_control", x, v, p=p)[0])
 
@@ -288,7 +288,7 @@ def feedback_linearization(lib: Library, model: BuiltModel, sampler: Sampler, sa
     """Lie-derivative chains, Q, Ψ⁻¹, linearizing control, feedforward and controller, along the flow
     (y^(r) = α(x) + Q(x) u checked against d/dt of z's last block of each chain; see `Chains`)."""
     checks = Chains(lib, model, sampler)
-    law = CONTINUOUS if model.has(CONTINUOUS) else model.own_law
+    law = CONTINUOUS if model.has(CONTINUOUS) else model.linearizing_law
     results = [
         measured("z_(j+1) = d/dt z_j along f + G u (FD)", _worst(samples, checks.inner), FD_TOLERANCE),
         measured("top derivatives: alpha + Q u = d/dt z (FD)", _worst(samples, checks.top), FD_TOLERANCE),

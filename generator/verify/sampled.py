@@ -19,7 +19,7 @@ from .results import measured, relative_error, worst
 
 def sampled(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) -> list:
     period = 1.0 / model.spec.control_rate
-    generated = model.generated(model.own_law)  # the sampled feedback-linearization law
+    generated = model.generated(model.linearizing_law)  # the sampled feedback-linearization law
     names = [name for name, _, _ in generated.inputs]
     where = model.jet_positions
     call = caller(lib, model)

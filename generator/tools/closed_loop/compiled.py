@@ -22,7 +22,7 @@ from ...verify.ccompile import compile_shared
 from .harness import STATUS, LoopLayout
 
 _PROCESS_CACHE: list[tempfile.TemporaryDirectory] = []
-SIZES = 10
+SIZES = 13
 
 
 def cache_directory() -> Path:
@@ -68,6 +68,7 @@ class LoopRun:
     plant_u: np.ndarray  # (done, nu) what the plant received (clipped)
     tau_hat: np.ndarray  # (done, n) the observer's estimate (zeros without one)
     params: np.ndarray  # (done, np_ctrl) the params the laws ran with (the parameter estimate; else p_ctrl)
+    x_hat: np.ndarray  # (done, nx) the state estimate the law ran at (with sensors; else zeros)
     clipped: np.ndarray  # (done,) entries clipped per sample
     done: int
     status: tuple[int, int, int]
@@ -119,11 +120,11 @@ class ClosedLoop:
         limits = [vector(u_min, lay.nu, -np.inf), vector(u_max, lay.nu, np.inf)]
         x, xi = np.zeros((steps + 1, lay.nx)), np.zeros((steps + 1, max(lay.n_xi, 1)))
         u, plant_u, tau_hat = np.zeros((steps, lay.nu_law)), np.zeros((steps, lay.nu)), np.zeros((steps, lay.n))
-        params = np.zeros((steps, max(lay.np_ctrl, 1)))
+        params, x_hat = np.zeros((steps, max(lay.np_ctrl, 1))), np.zeros((steps, lay.nx))
         clipped, status, timing = np.zeros(max(steps, 1), np.intc), np.zeros(3, np.intc), np.zeros(2)
         done = self.function(*[_pointer(a) for a in inputs[:7]], ctypes.c_ulonglong(seed & (2 ** 64 - 1)),
                              ctypes.c_int(steps), ctypes.c_int(substeps), ctypes.c_double(dt),
-                             *[_pointer(a) for a in limits + [x, xi, u, plant_u, tau_hat, params]],
+                             *[_pointer(a) for a in limits + [x, xi, u, plant_u, tau_hat, params, x_hat]],
                              _pointer(clipped, ctypes.c_int), _pointer(status, ctypes.c_int), _pointer(timing))
         return LoopRun(x[:done + 1], xi[:done + 1, :lay.n_xi], u[:done], plant_u[:done], tau_hat[:done],
-                       params[:done, :lay.np_ctrl], clipped[:done], done, tuple(int(s) for s in status), float(timing[0]), float(timing[1]))
+                       params[:done, :lay.np_ctrl], x_hat[:done], clipped[:done], done, tuple(int(s) for s in status), float(timing[0]), float(timing[1]))

@@ -26,11 +26,13 @@ from ...emit.cprinter import c_parameters, print_body, real_type
 from ...errors import UserError
 from ...families.load import LOAD_INPUT
 from ...laws.estimation import INIT, STEP
+from ...laws.state_estimator import INIT as STATE_INIT
+from ...laws.state_estimator import STEP as STATE_STEP
 from ...spec.outputs import PARAMS
 from ...verify.ccompile import FunctionInfo
 
 STATUS = {1: "the law", 2: "the momentum observer", 3: "the compensator step", 4: "the plant state",
-          5: "the parameter estimator"}
+          5: "the parameter estimator", 6: "the state estimator"}
 
 
 @dataclass(frozen=True)
@@ -54,6 +56,9 @@ class LoopLayout:
     np_plant: int
     n_hat: int
     n_e: int = 0  # the parameter estimator's state (0: none)
+    n_y: int = 0  # the sensors' measurements (0: the law reads the state, plus its noise)
+    n_s: int = 0  # the state estimator's state
+    delay: int = 0  # samples from the law's output to the plant's input
 
     @property
     def n_row(self) -> int:
@@ -62,7 +67,7 @@ class LoopLayout:
     @property
     def sizes(self) -> tuple[int, ...]:
         return (self.nx, self.nu, self.n, self.n_xi, self.nu_law, self.n_row, self.np_ctrl, self.np_plant,
-                self.n_hat, self.n_e)
+                self.n_hat, self.n_e, self.n_y, self.n_s, self.delay)
 
     @property
     def symbol(self) -> str:
@@ -88,7 +93,7 @@ def _refuse(model: str, what: str) -> UserError:
 
 
 def layout(model: str, precision: str, functions: dict[str, FunctionInfo], law: str, observer: bool,
-           compensate: bool, plant: ca.Function, n: int, n_xi: int) -> LoopLayout:
+           compensate: bool, plant: ca.Function, n: int, n_xi: int, delay: int = 0) -> LoopLayout:
     """The loop of the law `law` (`controller` or `computed_torque`) of a model's generated functions on
     the plant f(x, u, p, τ_ext); refused (UserError) where the functions are not of the shapes it calls."""
     if law not in ("controller", "computed_torque") and not law.startswith("controller_"):
@@ -105,8 +110,10 @@ def layout(model: str, precision: str, functions: dict[str, FunctionInfo], law: 
     if n_xi == 0 and nu_law != nu:
         raise _refuse(model, f"a law of {nu_law} outputs on a plant of {nu} inputs")
     n_e = functions[INIT].outputs[0][1] if INIT in functions else 0
+    n_y, n_s = (functions[STATE_STEP].inputs[1][1], functions[STATE_STEP].inputs[0][1]) if STATE_STEP in functions \
+        else (0, 0)
     return LoopLayout(model, precision, law, observer, compensate, n_xi > 0, nx, nu, n, n_xi, nu_law, rows,
-                      params[0] if params else 0, np_plant, n_hat, n_e)
+                      params[0] if params else 0, np_plant, n_hat, n_e, n_y, n_s, delay)
 
 
 def _call(layout: LoopLayout, info: FunctionInfo, names: dict[str, str]) -> str:
@@ -129,6 +136,10 @@ def _calls(layout: LoopLayout, functions: dict[str, FunctionInfo]) -> dict[str, 
     law = common | {"q": "meas", "dq": f"meas + {layout.n}", LOAD_INPUT: "tau_hat" if layout.compensate else "zero_n",
                     functions[layout.law].outputs[0][0]: "u"}
     calls = {"law": _call(layout, functions[layout.law], law)}
+    if layout.n_y:  # the state estimator: the law then reads x_hat from `meas`
+        calls["state_init"] = _call(layout, functions[STATE_INIT], common | {"meas": "meas_y", "s": "s_est"})
+        calls["state_step"] = _call(layout, functions[STATE_STEP], common | {
+            "s": "s_est", "meas": "meas_y", "u_prev": "u_prev", "s_next": "s_next", "x_hat": "x_hat"})
     if layout.n_e:  # the estimator reads the controller's own values and gives the laws their estimate
         own = common | {PARAMS: "p_ctrl_r"}
         calls["estimator_init"] = _call(layout, functions[INIT], own | {"e": "e_state"})
@@ -145,6 +156,20 @@ def _calls(layout: LoopLayout, functions: dict[str, FunctionInfo]) -> dict[str, 
     return calls
 
 
+def _sensing_context(layout: LoopLayout, prefix: str, sensing: tuple | None) -> dict:
+    """The template's sensor model: h(x, p_plant) printed, the quantization steps and noise per entry, the
+    input delay's ring buffer (`sensing`: (h, steps, stds) of `simulate.sensing.Sensing.for_c`)."""
+    context = {"n_y": layout.n_y, "n_s": layout.n_s, "delay": layout.delay, "n_y_alloc": max(1, layout.n_y),
+               "n_s_alloc": max(1, layout.n_s), "queue_alloc": max(1, layout.delay * layout.nu)}
+    if not layout.n_y:
+        return context
+    measure, steps, stds = sensing
+    signature, declarations, lines, call = _printed(measure, f"{prefix}_measure", ("x", "p_plant"), "y")
+    return context | {"measure_signature": signature, "measure_declarations": declarations, "measure_lines": lines,
+                      "measure_symbol": f"{prefix}_measure", "measure_call": call,
+                      "y_step": ", ".join(repr(float(v)) for v in steps), "y_std": ", ".join(repr(float(v)) for v in stds)}
+
+
 def _inlined(model_c: str, model_h: str, model: str) -> str:
     """The model's C with its header in place of `#include "<model>.h"`: one translation unit."""
     include = f'#include "{model}.h"'
@@ -153,21 +178,25 @@ def _inlined(model_c: str, model_h: str, model: str) -> str:
     return model_c.replace(include, model_h, 1)
 
 
+def _printed(function: ca.Function, symbol: str, buffers: tuple[str, ...], written: str):
+    """(signature, declarations, lines, call arguments) of `function` printed in double as `symbol`."""
+    printed = print_body(ca.Function(symbol, function.sx_in(), function.call(function.sx_in())), "double", "double")
+    call = [buffers[k] for k in printed.inputs_read] + [written] * len(printed.outputs_written)
+    return f"static void {symbol}({c_parameters(printed)})", printed.declarations, printed.lines, ", ".join(call)
+
+
 def harness_source(layout: LoopLayout, functions: dict[str, FunctionInfo], model_c: str, model_h: str,
-                   plant: ca.Function) -> str:
+                   plant: ca.Function, sensing: tuple | None = None) -> str:
     """The loop's C: `_POSIX_C_SOURCE` (clock_gettime), the model's C (only the functions called: its
     `<MODEL>_SELECT`, `<MODEL>_WITH_<FN>`), the plant as
     `<model>_closed_loop_plant` (printed in double by `emit.cprinter`), the loop `<model>_closed_loop`
     and `<model>_closed_loop_sizes`."""
     plant = plant.expand() if plant.is_a("MXFunction") else plant
     prefix = layout.symbol
-    printed = print_body(ca.Function(f"{prefix}_plant", plant.sx_in(), plant.call(plant.sx_in())), "double",
-                         "double")
-    buffers = ("x", "u", "p", "tau_ext")
-    call = [buffers[k] for k in printed.inputs_read] + ["dx"] * len(printed.outputs_written)
+    signature, declarations, lines, call = _printed(plant, f"{prefix}_plant", ("x", "u", "p", "tau_ext"), "dx")
     real = real_type(layout.model)
     upper = layout.model.upper()
-    called = [layout.law] + ([INIT, STEP] if layout.n_e else []) \
+    called = [layout.law] + ([INIT, STEP] if layout.n_e else []) + ([STATE_INIT, STATE_STEP] if layout.n_y else []) \
         + (["observer_init", "observer_step"] if layout.observer else []) \
         + (["compensator_step"] if layout.compensator else [])
     select = "".join(f"#define {upper}_{name}\n" for name in ["SELECT"] + [f"WITH_{c.upper()}" for c in called])
@@ -175,14 +204,13 @@ def harness_source(layout: LoopLayout, functions: dict[str, FunctionInfo], model
         "model": layout.model, "precision": layout.precision, "prefix": prefix, "observer": layout.observer,
         "compensator": layout.compensator, "model_source": "#define _POSIX_C_SOURCE 199309L\n" + select
         + _inlined(model_c, model_h, layout.model),
-        "plant_signature": f"static void {prefix}_plant({c_parameters(printed)})", "plant_symbol": f"{prefix}_plant",
-        "plant_declarations": printed.declarations, "plant_lines": printed.lines,
-        "plant_call": ", ".join(call), "sizes": layout.sizes, "real": real,
+        "plant_signature": signature, "plant_symbol": f"{prefix}_plant",
+        "plant_declarations": declarations, "plant_lines": lines, "plant_call": call, "sizes": layout.sizes, "real": real,
         "nx": layout.nx, "nu": layout.nu, "n": layout.n, "n_xi": layout.n_xi, "nu_law": layout.nu_law,
         "n_row": layout.n_row, "np_ctrl": layout.np_ctrl, "n_hat": layout.n_hat,
         "n_meas": layout.nx + layout.n_xi, "n_row_alloc": max(1, layout.n_row), "np_ctrl_alloc": max(1, layout.np_ctrl),
         "n_xi_alloc": max(1, layout.n_xi), "n_hat_alloc": max(1, layout.n_hat), "n_e": layout.n_e,
         "n_e_alloc": max(1, layout.n_e),
         "work": f"{layout.model.upper()}_SZ_WORK_MAX",
-    } | _calls(layout, functions)
+    } | _calls(layout, functions) | _sensing_context(layout, prefix, sensing)
     return _environment().get_template("closed_loop.c.j2").render(context)

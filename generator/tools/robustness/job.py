@@ -24,7 +24,8 @@ from ...verify.ccompile import functions_from_manifest
 from ..closed_loop.harness import LoopLayout, harness_source, layout
 from ..closed_loop.steps import default_substeps, fastest_mode
 from ..simulate.c_loop import input_bounds, law_rows
-from ..simulate.loop import Setup, noise_std, prepare, signal_names, tracked_outputs
+from ..simulate.loop import Setup, prepare, signal_names, tracked_outputs
+from ..simulate.signals import noise_std
 from ..simulate.plant import initial_state, offset_state, plant_ode
 
 
@@ -102,9 +103,10 @@ def prepare_job(model: BuiltModel, experiment: Experiment, rendered: RenderedOut
     controller, name = setup.controller, model.spec.name
     plant = plant_ode(plant_model)
     lay = layout(name, rendered.precision, controller.library.functions, controller.law, controller.observer,
-                 controller.compensate, plant, model.spec.n, controller.xi_size)
+                 controller.compensate, plant, model.spec.n, controller.xi_size, controller.lead)
     files = rendered.as_dict()
-    source = harness_source(lay, controller.library.functions, files[f"{name}.c"], files[f"{name}.h"], plant)
+    source = harness_source(lay, controller.library.functions, files[f"{name}.c"], files[f"{name}.h"], plant,
+                            setup.sensing.for_c())
     dt = 1.0 / experiment.rate
     if substeps is None:
         substeps = default_substeps(fastest_mode(plant, [setup.x0], np.zeros(lay.nu), setup.p_plant), dt)

@@ -18,7 +18,8 @@ from ...verify.ccompile import Library
 from ..closed_loop.compiled import ClosedLoop, LoopRun, compile_source
 from ..closed_loop.harness import STATUS, LoopLayout, harness_source, layout
 from ..closed_loop.steps import default_substeps, fastest_mode, within_budget
-from .loop import Controller, Setup, Trace, noise_std, prepare, result_of, signal_names
+from .loop import Controller, Setup, Trace, prepare, result_of, signal_names
+from .signals import noise_std
 from .metrics import Result
 from .plant import plant_ode
 
@@ -53,9 +54,10 @@ def c_loop(model: BuiltModel, library: Library, rendered: RenderedOutput, setup:
                         "law's own, not covered by the C loop yet)", hint="Leave out --plant c with --adaptive.")
     plant = plant_ode(setup.plant_model)
     lay = layout(spec.name, rendered.precision, library.functions, controller.law, controller.observer,
-                 controller.compensate, plant, spec.n, controller.xi_size)
+                 controller.compensate, plant, spec.n, controller.xi_size, controller.lead)
     files = rendered.as_dict()
-    source = harness_source(lay, library.functions, files[f"{spec.name}.c"], files[f"{spec.name}.h"], plant)
+    source = harness_source(lay, library.functions, files[f"{spec.name}.c"], files[f"{spec.name}.h"], plant,
+                            setup.sensing.for_c())
     return ClosedLoop(compile_source(source, rendered.precision, optimize), lay), plant
 
 
@@ -79,7 +81,7 @@ def run_c(model: BuiltModel, experiment: Experiment, library: Library, rendered:
     out = loop.run(x0, controller.p, setup.p_plant, rows, setup.tau_ext, dt, substeps, u_min, u_max, controller.gains,
                    std, experiment.seed)
     wall = time.perf_counter() - started
-    _record(controller, out)
+    _record(setup, out)
     clipped = int(np.count_nonzero(out.clipped))
     description = f"C loop, RK4, {substeps} substep{'s' * (substeps != 1)}" + (f", input clipped in {clipped} samples" if clipped else "")
     trace = Trace(out.x, out.u, out.plant_u, out.done, _diverged(out, setup.t), wall, out.controller_seconds,
@@ -87,14 +89,17 @@ def run_c(model: BuiltModel, experiment: Experiment, library: Library, rendered:
     return result_of(model, experiment, library, setup, trace)
 
 
-def _record(controller: Controller, out: LoopRun) -> None:
-    """The controller's records of the run: the compensator states, the observer's estimate, the law's
-    calls and the feedforward at every sample done (evaluated here: it does not act on the loop)."""
-    done = out.done
+def _record(setup: Setup, out: LoopRun) -> None:
+    """The controller's records of the run: the compensator states, the observer's and the estimators'
+    estimates, the law's calls and the feedforward at every sample done (evaluated here: it does not act on
+    the loop)."""
+    controller, done = setup.controller, out.done
     if controller.xi_size:
         controller.extension[:done + 1] = out.xi
     if controller.observer:
         controller.tau_hat[:done] = out.tau_hat
+    if setup.sensing.active:
+        setup.sensing.x_hat[:done] = out.x_hat
     for name, k in controller.params.recorded:  # the parameter estimate the laws ran with
         controller.ff_records[f"{ESTIMATE}:{name}"] = list(out.params[:done, k])
     for i in range(done):  # at the params the law ran with there

@@ -130,7 +130,8 @@ def _notes(args, model, experiment, note: str | None) -> None:
         print(f"{spec.name}: the model declares no experiment; running the default (a 0.3 rad move and back"
               + (", a sinusoidal stiffness" if spec.family in experiments.STIFFNESS_KEY else "") + ")",
               file=sys.stderr if args.json else sys.stdout)
-    if model.own_law == "controller" and model.has("controller") and not model.has(CONTINUOUS) and not args.continuous:
+    if model.linearizing_law == "controller" and model.has("controller") and not model.has(CONTINUOUS) \
+            and not args.continuous:
         print(f"{spec.name}: no control rate (control.rate, experiment rate): the continuous-time controller runs, "
               "as the generated C has only that one", file=sys.stderr)
     warning = rate_warning(model.modes, experiment.rate, "the control rate", model.has(CONTINUOUS))
@@ -304,7 +305,7 @@ def law_model(model, rate: float, continuous: bool, explicit: bool):
     """The model whose `controller` runs: the continuous law for --continuous; else the sampled law,
     derived again for the run's rate when that differs from the model's control rate (the firmware
     would be built for it), and for any --rate given even where the model declares no rate."""
-    if continuous or not model.has(model.own_law):
+    if continuous or not model.has(model.linearizing_law):
         return continuous_only(model)
     if model.has(CONTINUOUS) and rate == model.spec.control_rate:
         return model
@@ -366,6 +367,8 @@ def report(result, files: list[Path], failures: list[str], limits=()) -> dict:
         out["task_error_max"] = out["position_error_max"]
         out["outputs"] = list(result.output_names)
     out["position_error_final"] = np.abs(result.q[-1] - result.q_d[-1]).tolist() if len(result.q) else []
+    if result.estimation_error is not None:  # DESIGN 9.3: the estimator's error per state block
+        out["estimation_error"] = result.estimation_error
     if result.tau_ext_hat is not None:  # the momentum observer ran: |tau_ext_hat - tau_ext| at the end, per joint
         out["load_estimate_error_final"] = np.abs(result.tau_ext_hat[-1] - result.tau_ext[-1]).tolist()
         out["load_compensated"] = bool(result.experiment.compensate_load)

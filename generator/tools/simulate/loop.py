@@ -11,7 +11,6 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from ...errors import UserError
 from ...laws.adaptive import ESTIMATE
 from ...families.load import LOAD_INPUT
 from ...families.model import BuiltModel
@@ -22,6 +21,8 @@ from ...verify.ccompile import Library
 from ..feedforward import heun_step
 from ..sampled_map import law_label
 from .estimate import ParameterEstimate
+from .sensing import Sensing
+from .signals import load_torques, noise_std, reference_jets
 from .metrics import Result, run_units
 from .plant import PLANT_TOLERANCE, Plant, build_plant, initial_state, mismatched_plant, offset_state
 
@@ -46,6 +47,7 @@ class Controller:
         self.jets = reference_jets(model, experiment, t)
         r_q = dict(model.chains)["q"][0] if "q" in dict(model.chains) else 2
         self.q_jet, self.q_names = experiment.q.jet(t, r_q), jet_names("q", r_q)
+        self.lead = spec.sensors.delay if spec.sensors is not None else 0
         self.key = STIFFNESS_KEY.get(self.family) if experiment.stiffness is not None else None
         r_s = dict(model.chains).get(self.key, (2,))[0]  # 2, or what a dynamic extension reached
         self.s_jet = experiment.stiffness.jet(t, r_s) if experiment.stiffness is not None else None
@@ -83,12 +85,14 @@ class Controller:
         return x0[:len(x0) - self.xi_size]
 
     def jet_value(self, name: str, i: int):
+        """The law's input `name` at sample i; a reference at t_(i+d) with a sensor delay d (the law acts then)."""
+        ahead = min(i + self.lead, len(self.q_jet[0]) - 1)
         if name in self.jets:
-            return self.jets[name][i]
+            return self.jets[name][ahead]
         if name in self.q_names:
-            return self.q_jet[self.q_names.index(name)][i]
+            return self.q_jet[self.q_names.index(name)][ahead]
         if name in self.s_names:
-            return self.s_jet[self.s_names.index(name)][i]
+            return self.s_jet[self.s_names.index(name)][ahead]
         if name == PARAMS:
             return self.p_run
         if name == "q_guess":  # the feedforward's inverse kinematics starts from its previous solution
@@ -177,16 +181,6 @@ class Controller:
         return plant_u
 
 
-def reference_jets(model: BuiltModel, experiment: Experiment, t: np.ndarray) -> dict[str, np.ndarray]:
-    """Declared outputs: every reference-jet input (tip_d, dtip_d, …) at the samples, (len(t), size)."""
-    jets = {}
-    for name, reference in experiment.references:
-        degree = dict(model.chains)[name][0]
-        values = reference.jet(t, degree)
-        jets |= {jet_name: values[j] for j, jet_name in enumerate(jet_names(name, degree))}
-    return jets
-
-
 def tracked_outputs(model: BuiltModel, controller: Controller) -> tuple[ca.Function | None, np.ndarray]:
     """What a run tracks: None and q_d (y = q), or y(x[, p]) = h(q) (Ψ's order-0 rows; x with ξ) and y_d."""
     if not model.spec.outputs:
@@ -207,32 +201,6 @@ def _tracked(model: BuiltModel, controller: Controller, xs: np.ndarray) -> tuple
     p = [ca.DM(controller.p)] if len(controller.p) else []
     xs = np.concatenate([xs, controller.extension[:len(xs)]], axis=1) if controller.xi_size else xs  # ξ: the law's
     return np.array([np.array(output(x, *p)).ravel() for x in xs]), y_d
-
-
-def _load_torques(experiment: Experiment, t: np.ndarray, n: int) -> np.ndarray:
-    """τ_ext over each sample interval: the experiment's load step (zero without one)."""
-    dt = 1.0 / experiment.rate
-    tau_ext = np.zeros((len(t) - 1, n))
-    load = experiment.load
-    if load is not None:
-        on = t[:-1] >= load.start - 1e-9 * dt
-        if load.end is not None:
-            on &= t[:-1] < load.end - 1e-9 * dt
-        tau_ext[on] = np.array(load.torque)
-    return tau_ext
-
-
-def noise_std(model: BuiltModel, experiment: Experiment, nx: int) -> np.ndarray:
-    """Standard deviation of the measurement noise on every plant state (per declared block)."""
-    std = np.zeros(nx)
-    blocks = {b.name: b for b in dict(model.layout)["x"]}
-    for name, value in experiment.noise:
-        block = blocks[name]
-        if block.offset >= nx:
-            raise UserError(f"{model.spec.name}: noise on '{name}' is not possible: for the direct VSA model (k, dk) "
-                            "are the controller's own extension states, not measurements")
-        std[block.offset:block.offset + block.size] = value
-    return std
 
 
 def _stiffness(model: BuiltModel, plant_model: BuiltModel, controller: Controller, xs: np.ndarray,
@@ -286,6 +254,7 @@ class Setup:
     controller: Controller
     x0: np.ndarray  # the plant's part of the initial state (the compensator's ξ0 is the controller's)
     tau_ext: np.ndarray  # (N, n) over each sample interval
+    sensing: Sensing | None = None  # the sensors and the estimator (`sensing`), where the model declares them
 
     @property
     def steps(self) -> int:
@@ -309,7 +278,8 @@ def prepare(model: BuiltModel, experiment: Experiment, library: Library, plant_m
     x0 = initial_state(model, plant_model, experiment, [v[0] for v in controller.q_jet],
                        [v[0] for v in controller.s_jet] if controller.s_jet is not None else None, p_plant)
     x = controller.start(offset_state(model, x0, experiment.initial_state))
-    return Setup(plant_model, p_plant, t, controller, x, _load_torques(experiment, t, spec.n))
+    sensing = Sensing(model, plant_model, library, p_plant, controller.p, steps, experiment.seed)
+    return Setup(plant_model, p_plant, t, controller, x, load_torques(experiment, t, spec.n), sensing)
 
 
 @dataclass
@@ -349,7 +319,7 @@ def run(model: BuiltModel, experiment: Experiment, library: Library,
     started = time.perf_counter()
     report_every = max(1, int(round(steps * progress_every)))
     for i in range(steps):
-        measured = x + rng.standard_normal(plant.nx) * std if noisy else x
+        measured = setup.sensing.observe(i, x, x + rng.standard_normal(plant.nx) * std if noisy else x)
         tick = time.perf_counter()
         try:
             u = controller.command(i, measured)
@@ -360,7 +330,7 @@ def run(model: BuiltModel, experiment: Experiment, library: Library,
             diverged, done = f"controller output not finite at t = {t[i]:.4f} s", i
             break
         us[i] = u
-        plant_in[i] = controller.plant_input(i, u, measured)
+        plant_in[i] = controller.plant_input(i, setup.sensing.hold(u), measured)
         t_ctrl += time.perf_counter() - tick
         tick = time.perf_counter()
         try:
@@ -388,7 +358,7 @@ def result_of(model: BuiltModel, experiment: Experiment, library: Library, setup
                                                          setup.p_plant, last)
     x_names, u_names = signal_names(model, xs.shape[1], controller.direct)
     y, y_d = _tracked(model, controller, xs[:last])
-    return Result(spec.name, spec.family, "float" if library.dtype == np.float32 else "double",
+    result = Result(spec.name, spec.family, "float" if library.dtype == np.float32 else "double",
                   experiment, t[:last], xs[:last], y, y_d[:last],
                   stiffness, stiffness_d, stiffness_error,
                   trace.us[:done], trace.plant_in[:done], setup.tau_ext[:done],
@@ -398,3 +368,7 @@ def result_of(model: BuiltModel, experiment: Experiment, library: Library, setup
                   trace.t_ctrl, trace.t_plant, trace.diverged, x_names, u_names,
                   component_names(spec.outputs, spec.joint_names), law_label(model, controller.law),
                   trace.description, run_units(spec))
+    if setup.sensing.active:  # x̂ against the state it estimates, per block, after the transient
+        result.estimation_error = setup.sensing.estimation_error(xs[:last], dict(model.layout)["x"],
+                                                                 result.after_transient())
+    return result

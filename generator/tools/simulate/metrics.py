@@ -48,6 +48,7 @@ class Result:
     law: str = "continuous"  # the controller in the loop: sampled (the T/2 prediction), continuous, computed_torque
     plant: str = f"plant by CVODES (tol {PLANT_TOLERANCE:g})"  # what integrated the plant, for the summary
     units: tuple[tuple[str, str], ...] = (("q", "rad"), ("tau", "N m"), ("k", "N m/rad"))  # `run_units`
+    estimation_error: dict | None = None  # with sensors: per state block max |x_hat - x| after the transient
 
     @property
     def tracked(self) -> tuple[str, str]:
@@ -209,6 +210,9 @@ def summary(result: Result) -> str:
     if estimates:
         lines.append("  parameter estimate at the end: " + ", ".join(
             f"{name} = {v[-1]:.6g} (from {v[0]:.6g}, max {np.max(np.abs(v)):.4g})" for name, v in estimates.items()))
+    if result.estimation_error is not None:
+        lines.append("  estimator: max |x_hat - x| after the transient " + ", ".join(
+            f"{name} {value:.3e}" for name, value in result.estimation_error.items()))
     lines.append(f"  controller calls {result.calls}, wall time {result.wall_time:.2f} s "
                  f"(controller {result.controller_time:.2f} s, plant {result.plant_time:.2f} s)")
     if result.diverged:
