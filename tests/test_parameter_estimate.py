@@ -33,7 +33,7 @@ def test_the_estimate_reaches_the_plants_springs(compiled):
     modes (112 rad/s) are excited and the midpoint quotient's (ω T)² / 24 bias shows (`verify.estimation`
     checks at 0.1 ms); κ beyond the checked range is held at its edge."""
     model, library = compiled
-    dynamics = model.function("dynamics")
+    advance = estimation_check.sample_map(model.function("dynamics"), 1e-3)  # 10 RK4 substeps of 0.1 ms
     p_c = np.array(model.parameter_defaults)
     for kappa, expected in (((1.1, 0.92), (1.1, 0.92)), ((1.8, 0.3), (1.5, 0.5))):
         p_star = np.array([p_c[0], *kappa])
@@ -41,8 +41,7 @@ def test_the_estimate_reaches_the_plants_springs(compiled):
         u = np.array([1.0, -0.5, 0.4, 0.3])
         e = library.call("parameter_estimator_init", x, p_c)[0]
         for _ in range(30):
-            for _ in range(10):
-                x = estimation_check._advance(dynamics, x, u, p_star, 1e-4)
+            x = np.array(advance(x, u, p_star)).ravel()
             e, estimate = library.call("parameter_estimator_step", e, x, u, [1e-3], p_c)
         assert estimate[0] == p_c[0]  # m2 is not estimated: the controller's value passes through
         np.testing.assert_allclose(estimate[1:], expected, rtol=2e-3 if kappa == expected else 1e-12)

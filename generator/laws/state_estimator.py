@@ -60,6 +60,15 @@ def measurement(model: BuiltModel, x: ca.SX, p: list) -> ca.SX:
     return ca.vertcat(*rows)
 
 
+def rate_rows(model: BuiltModel) -> np.ndarray:
+    """1 on the rows of x that are rates (the blocks dq, dθ, dp, ds, dk, …), 0 on the positions."""
+    rates = np.zeros(model.function("dynamics").size1_in(0))
+    for block in dict(model.layout)["x"]:
+        if block.name.startswith("d"):
+            rates[block.offset:block.offset + block.size] = 1.0
+    return rates
+
+
 def rk4_steps(dynamics: ca.Function, x, u, p: list, period: float, substeps: int):
     """Φ(x, u): `substeps` classical RK4 steps of the dynamics over `period`, u held."""
     h = period / substeps
@@ -101,10 +110,7 @@ def filter_gain(model: BuiltModel, period: float) -> tuple[np.ndarray, dict]:
     x = ca.SX.sym("x", x0.size)
     p = [ca.DM(values[PARAMS])] if model.parameter_defaults else []
     c = np.array(ca.Function("c", [x], [ca.jacobian(measurement(model, x, p), x)])(x0))
-    rates = np.zeros(x0.size)
-    for block in dict(model.layout)["x"]:
-        if block.name.startswith("d"):
-            rates[block.offset:block.offset + block.size] = 1.0
+    rates = rate_rows(model)
     r, target = np.diag(_noise(model)), float(np.exp(-OBSERVER_SPEED * tracking_magnitude(model) * period))
     declared = model.spec.sensors.process_noise
     candidates = [declared] if declared else [10.0 ** (k / 2) for k in range(-12, 25)]

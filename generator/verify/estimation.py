@@ -13,10 +13,12 @@ excites the motors' spring modes, which a closed loop keeps quiet).
 
 from __future__ import annotations
 
+import casadi as ca
 import numpy as np
 
 from ..families.model import BuiltModel
 from ..laws.estimation import INIT, STEP
+from ..laws.state_estimator import rk4_steps
 from ..spec.sampling import Sampler
 from .ccompile import Library
 from .results import measured, worst
@@ -27,14 +29,10 @@ CONVERGENCE_TOLERANCE = 1e-4
 OFFSET = (1.12, 0.9)  # p*: the estimated entries' nominal values times these, alternately (inside the checked range)
 
 
-def _advance(dynamics, x: np.ndarray, u: np.ndarray, p: np.ndarray, h: float) -> np.ndarray:
-    def f(state):
-        return np.array(dynamics(state, u, p)).ravel()
-    k1 = f(x)
-    k2 = f(x + h / 2 * k1)
-    k3 = f(x + h / 2 * k2)
-    k4 = f(x + h * k3)
-    return x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+def sample_map(dynamics: ca.Function, period: float) -> ca.Function:
+    """x_next(x, u, p): SUBSTEPS classical RK4 steps of `dynamics` over `period`, u held."""
+    x, u, p = (ca.SX.sym(name, dynamics.size1_in(k)) for k, name in enumerate(("x", "u", "p")))
+    return ca.Function("sample", [x, u, p], [rk4_steps(dynamics, x, u, [p], period, SUBSTEPS)])
 
 
 def estimation(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) -> list:
@@ -42,7 +40,7 @@ def estimation(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) 
     spec = model.spec
     dynamics = model.function("dynamics")
     index = [spec.runtime_names.index(name) for name in spec.estimation.params]
-    dt = PERIOD
+    dt, advance = PERIOD, sample_map(dynamics, PERIOD)
     errors = []
     for _ in range(min(samples, 4)):
         p_c, nominal = sampler.parameters(), np.array(model.parameter_defaults)
@@ -55,8 +53,7 @@ def estimation(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) 
         e = lib.call(INIT, x, p_c)[0]
         estimate = p_c
         for _ in range(SAMPLES):
-            for _ in range(SUBSTEPS):
-                x = _advance(dynamics, x, u, p_star, dt / SUBSTEPS)
+            x = np.array(advance(x, u, p_star)).ravel()
             if not np.all(np.isfinite(x)):
                 break
             e, estimate = lib.call(STEP, e, x, u, [dt], p_c)

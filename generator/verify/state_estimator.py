@@ -18,7 +18,7 @@ import numpy as np
 from ..families.model import BuiltModel
 from ..laws.gains import rest_point
 from ..laws.motor_side import motor_side
-from ..laws.state_estimator import INIT, STEP, measurement, rk4_steps
+from ..laws.state_estimator import INIT, STEP, measurement, rate_rows, rk4_steps
 from ..spec.sampling import Sampler
 from .ccompile import Library
 from .results import measured, worst
@@ -49,10 +49,7 @@ def state_estimator(lib: Library, model: BuiltModel, sampler: Sampler, samples: 
     errors = []
     for _ in range(min(samples, 2)):
         p = [sampler.parameters()] if model.parameter_defaults else []
-        x = sampler.state()[:advance.size1_in(0)]
-        for block in dict(model.layout)["x"]:
-            if block.name.startswith("d"):
-                x[block.offset:block.offset + block.size] = 0.0
+        x = sampler.state()[:advance.size1_in(0)] * (1 - rate_rows(model))  # at rest
         inputs = [u_rest + INPUT_SCALE * sampler.value("u", advance.size1_in(1)) for _ in range(SAMPLES)]  # computed at k
         held = [np.zeros(advance.size1_in(1))] * delay + inputs  # held[j]: what acts over [t_j, t_j+1], u_(j−d)
         s = lib.call(INIT, np.array(h(x, *p)).ravel(), *p)[0]

@@ -28,10 +28,9 @@ class Sensing:
             return
         self.library, self.p = library, [p_ctrl] if len(p_ctrl) else []
         nx = model.function("dynamics").size1_in(0)
-        x = ca.SX.sym("x", nx)
-        p = [ca.SX.sym("p", len(p_plant))] if len(p_plant) else []
-        self.h = ca.Function("h", [x] + p, [measurement(plant_model, x, p)])
-        self.p_plant = [p_plant] if len(p_plant) else []
+        x, p = ca.SX.sym("x", nx), ca.SX.sym("p", len(p_plant))  # (an empty p where the plant has none)
+        self.h = ca.Function("measure", [x, p], [measurement(plant_model, x, [p] if len(p_plant) else [])])
+        self.p_plant = p_plant
         n = model.spec.n
         self.step = np.concatenate([np.full(n, step) for _, step, _ in sensors.blocks])
         self.std = np.concatenate([np.full(n, std) for _, _, std in sensors.blocks])
@@ -42,14 +41,11 @@ class Sensing:
 
     def for_c(self) -> tuple | None:
         """(h(x, p_plant), per entry its quantization step and noise std) for the C loop; None without sensors."""
-        if not self.active:
-            return None
-        x, p = ca.SX.sym("x", self.h.size1_in(0)), ca.SX.sym("p", self.h.size1_in(1) if self.h.n_in() > 1 else 0)
-        return ca.Function("measure", [x, p], [self.h(x, p) if self.h.n_in() > 1 else self.h(x)]), self.step, self.std
+        return (self.h, self.step, self.std) if self.active else None
 
     def measure(self, x: np.ndarray) -> np.ndarray:
         """meas of the plant state x: quantized to each block's resolution, with its noise."""
-        y = np.array(self.h(x, *self.p_plant)).ravel()
+        y = np.array(self.h(x, self.p_plant)).ravel()
         y = np.where(self.step > 0, np.round(y / np.where(self.step > 0, self.step, 1.0)) * self.step, y)
         return y + self.std * self.rng.standard_normal(y.size) if np.any(self.std > 0) else y
 
